@@ -10,62 +10,7 @@ use std::process::Stdio;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use common::{bin, python, repo_file};
-
-/// Small enough for the dev profile: a sparse layer of a few dozen rocks, 96 px images.
-const TINY: &str = r#"
-seed = 3
-gradations = ["fi7", "fi39"]
-scenes_per_gradation = 1
-
-[library]
-count = 12
-seed = 5
-
-[pile]
-layout = "paper"
-count_min = 30
-count_max = 40
-container_m = [0.3, 0.3]
-
-[render]
-resolution = 96
-spp = 2
-lightings = ["sun", "overcast", "sun"]
-
-[annotate]
-min_pixels = 10
-pointcloud_points = 20000
-oblique_views = 2
-oblique_resolution = 64
-heightmap_resolution = 64
-"#;
-
-fn tiny_config(dir: &Path, extra: &str) -> PathBuf {
-    let p = dir.join("tiny.toml");
-    std::fs::write(&p, format!("{TINY}{extra}")).unwrap();
-    p
-}
-
-fn generate(config: &Path, out: &Path, args: &[&str]) -> std::process::Output {
-    bin()
-        .arg("generate")
-        .arg("--config")
-        .arg(config)
-        .arg("--out")
-        .arg(out)
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(o: &std::process::Output) {
-    assert!(
-        o.status.success(),
-        "generate failed:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
+use common::{assert_same, bin, check_with_python_tools, generate, ok, snapshot, tiny_config};
 
 /// One reference dataset (2 threads), shared by the tests of this file.
 fn reference() -> &'static PathBuf {
@@ -79,53 +24,6 @@ fn reference() -> &'static PathBuf {
         ok(&generate(&cfg, &out, &["--threads", "2"]));
         out
     })
-}
-
-/// Every file's bytes, with the timing fields of JSON files removed.
-fn snapshot(root: &Path) -> BTreeMap<String, Vec<u8>> {
-    fn strip(v: &mut serde_json::Value) {
-        if let serde_json::Value::Object(m) = v {
-            m.remove("timings");
-            m.values_mut().for_each(strip);
-        } else if let serde_json::Value::Array(a) = v {
-            a.iter_mut().for_each(strip);
-        }
-    }
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
-            let mut bytes = std::fs::read(&p).unwrap();
-            if rel.ends_with(".json") {
-                let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-                strip(&mut v);
-                bytes = serde_json::to_vec(&v).unwrap();
-            }
-            out.insert(rel, bytes);
-        }
-    }
-    out
-}
-
-fn assert_same(a: &Path, b: &Path) {
-    let (sa, sb) = (snapshot(a), snapshot(b));
-    let ka: Vec<&String> = sa.keys().collect();
-    let kb: Vec<&String> = sb.keys().collect();
-    assert_eq!(ka, kb, "different file sets");
-    for (k, v) in &sa {
-        assert!(
-            v == &sb[k],
-            "{k} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
 }
 
 #[test]
@@ -186,20 +84,7 @@ fn dataset_has_every_output_of_the_layout() {
 
 #[test]
 fn pycocotools_masks_equal_the_instance_pass_and_plyfile_reads_the_clouds() {
-    let Some(py) = python("pycocotools / plyfile checks") else {
-        return;
-    };
-    let out = std::process::Command::new(py)
-        .arg(repo_file("tests/python/check_generate.py"))
-        .arg(reference())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    check_with_python_tools(reference());
 }
 
 /// Reads the fixed-layout binary PLY our point clouds use: (xyz, particle id) per point.
