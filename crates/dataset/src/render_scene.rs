@@ -32,10 +32,21 @@ pub fn build(pile: &Pile, lib: &Library, recipe: &SceneRecipe) -> RenderScene {
         size: [c.width as f32, c.depth as f32],
         wall_height: c.wall_height as f32,
     };
+    // Grains (0.76-2.54 mm) are a few pixels wide even at 2500 px over a metre, so they are
+    // drawn with the shape's collision hull (34-100 faces, within 0.5% of d_eq of the render
+    // mesh) instead of its 2-8 thousand-triangle render mesh: tens of thousands of grains sit
+    // on the fines, and every shadow and bounce ray leaving the surface walks their BVHs.
+    // Shapes 0..n are the render meshes, n..2n the hulls.
+    let n_shapes = lib.shapes.len() as u32;
     let shapes = lib
         .shapes
         .iter()
         .map(|s| ShapeMesh::from_f64(&s.mesh.vertices, &s.mesh.triangles))
+        .chain(
+            lib.shapes
+                .iter()
+                .map(|s| ShapeMesh::from_f64(&s.hull.vertices, &s.hull.triangles)),
+        )
         .collect();
     let mut instances: Vec<Instance> = pile
         .particles
@@ -58,7 +69,7 @@ pub fn build(pile: &Pile, lib: &Library, recipe: &SceneRecipe) -> RenderScene {
         .items
         .iter()
         .map(|g| Grain {
-            shape: g.shape as u32,
+            shape: n_shapes + g.shape as u32,
             transform: Transform {
                 rotation: g.rotation().map(|v| v as f32),
                 translation: g.position(),

@@ -97,22 +97,37 @@ pub fn world_mesh(p: &Particle, lib: &Library) -> TriMesh {
     }
 }
 
-/// Generates scene `index` (`id`) into `dir`, calling `stage` with the name of each stage as
-/// it starts (for progress display).
-pub fn generate_scene(
+/// Everything a scene's render needs, before any pixel is traced: the recipe, the settled pile,
+/// the renderer's scene, the top camera, the lightings (named as their images will be) and the
+/// render settings. [`generate_scene`] renders exactly this; benchmarks and `ballast-synth
+/// render` use it to trace the very scenes that `generate` makes.
+pub struct ScenePlan {
+    /// The scene's sampled recipe (looks, lightings, seeds).
+    pub recipe: SceneRecipe,
+    /// The settled pile with its sampled and realised gradations.
+    pub scene: ballast_pile::Scene,
+    /// The renderer's input built from the pile.
+    pub render: ballast_render::RenderScene,
+    /// The top-down camera of the dataset images.
+    pub top: Camera,
+    /// One light setup per image, with unique names (rgb_<name>.png).
+    pub setups: Vec<LightSetup>,
+    /// Samples per pixel and the scene's render seed.
+    pub settings: RenderSettings,
+    /// Wall seconds spent on the pile stage.
+    pub pile_seconds: f64,
+}
+
+/// Samples the recipe, builds and settles the pile and prepares the render of scene `index`.
+pub fn plan_scene(
     config: &Config,
     lib: &Library,
     gradation: &Gradation,
     index: u64,
     id: &str,
-    dir: &Path,
-    stage: &dyn Fn(&str),
-) -> Result<SceneSummary, String> {
+) -> Result<ScenePlan, String> {
     let t0 = Instant::now();
-    stage("pile");
     let recipe = SceneRecipe::sample(config, index, id, gradation.clone())?;
-
-    // Pile and fines.
     let layout = match config.pile.layout {
         LayoutName::Dense => Layout::Dense,
         LayoutName::Paper => Layout::Paper,
@@ -139,14 +154,8 @@ pub fn generate_scene(
         spec.config.fines.porosity = n;
     }
     let scene = build_scene(lib, &spec).map_err(|e| format!("pile: {e}"))?;
-    let pile = &scene.pile;
-    let t_pile = t0.elapsed().as_secs_f64();
-
-    // Render: top view under every lighting, plus exact passes.
-    stage("render");
-    let t1 = Instant::now();
-    let rs = render_scene::build(pile, lib, &recipe);
-    let prepared = PreparedScene::build(&rs).map_err(|e| format!("render: {e}"))?;
+    let pile_seconds = t0.elapsed().as_secs_f64();
+    let rs = render_scene::build(&scene.pile, lib, &recipe);
     let res = config.render.resolution;
     let top = match config.render.camera.as_str() {
         "orthographic" => {
@@ -175,6 +184,48 @@ pub fn generate_scene(
         seed: recipe.render_seed,
         ..RenderSettings::default()
     };
+    Ok(ScenePlan {
+        recipe,
+        scene,
+        render: rs,
+        top,
+        setups,
+        settings,
+        pile_seconds,
+    })
+}
+
+/// Generates scene `index` (`id`) into `dir`, calling `stage` with the name of each stage as
+/// it starts (for progress display).
+pub fn generate_scene(
+    config: &Config,
+    lib: &Library,
+    gradation: &Gradation,
+    index: u64,
+    id: &str,
+    dir: &Path,
+    stage: &dyn Fn(&str),
+) -> Result<SceneSummary, String> {
+    let t0 = Instant::now();
+    stage("pile");
+    let plan = plan_scene(config, lib, gradation, index, id)?;
+    let t_pile = plan.pile_seconds;
+    let ScenePlan {
+        recipe,
+        scene,
+        render: rs,
+        top,
+        setups,
+        settings,
+        ..
+    } = plan;
+    let pile = &scene.pile;
+    let res = config.render.resolution;
+
+    // Render: top view under every lighting, plus exact passes.
+    stage("render");
+    let t1 = Instant::now();
+    let prepared = PreparedScene::build(&rs).map_err(|e| format!("render: {e}"))?;
     let out =
         render_setups(&prepared, &top, &setups, &settings).map_err(|e| format!("render: {e}"))?;
     output::write_all(&out, &top, dir, "", config.outputs.rgb_exr, 0.0)
