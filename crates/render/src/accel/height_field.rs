@@ -133,29 +133,53 @@ impl HeightFieldAccel {
             f32::INFINITY
         };
         let ray = obvhs::ray::Ray::new(origin, dir, 0.0, tmax);
-        loop {
-            let id = 2 * (j as usize * (self.nx - 1) + i as usize) as u32;
-            let mut best: Option<(f32, u32)> = None;
-            for k in 0..2 {
-                let [a, b, c] = self.triangle(id + k);
-                let t = Triangle {
-                    v0: a,
-                    v1: b,
-                    v2: c,
-                }
-                .intersect(&ray);
-                if t.is_finite() && best.is_none_or(|(bt, _)| t < bt) {
-                    best = Some((t, id + k));
-                }
+        // A cell's two triangles lie between its lowest and highest corner, so a ray that
+        // crosses the cell's column wholly above (or below) that range cannot hit them. The
+        // margin covers the rounding of the heights and the drift of the stepped parameters.
+        let z_pad = 1e-6 * (1.0 + self.zmax.abs().max(self.zmin.abs()));
+        let z_at = |t: f32| {
+            if dir.z == 0.0 {
+                origin.z
+            } else {
+                origin.z + dir.z * t
             }
-            if best.is_some() {
-                return best;
+        };
+        let mut t_enter = t0;
+        loop {
+            let t_exit = t_max_x.min(t_max_y).min(t1);
+            let (iu, ju) = (i as usize, j as usize);
+            let k0 = ju * self.nx + iu;
+            let (h00, h10) = (self.heights[k0], self.heights[k0 + 1]);
+            let (h01, h11) = (self.heights[k0 + self.nx], self.heights[k0 + self.nx + 1]);
+            let (z_a, z_b) = (z_at(t_enter), z_at(t_exit));
+            let margin = z_pad + 1e-4 * (z_a - z_b).abs() + 1e-5 * dir.z.abs() * t_exit;
+            let (ray_lo, ray_hi) = (z_a.min(z_b) - margin, z_a.max(z_b) + margin);
+            let cell_lo = h00.min(h10).min(h01.min(h11));
+            let cell_hi = h00.max(h10).max(h01.max(h11));
+            if ray_lo <= cell_hi && ray_hi >= cell_lo {
+                let id = 2 * (ju * (self.nx - 1) + iu) as u32;
+                let mut best: Option<(f32, u32)> = None;
+                for k in 0..2 {
+                    let [a, b, c] = self.triangle(id + k);
+                    let t = Triangle {
+                        v0: a,
+                        v1: b,
+                        v2: c,
+                    }
+                    .intersect(&ray);
+                    if t.is_finite() && best.is_none_or(|(bt, _)| t < bt) {
+                        best = Some((t, id + k));
+                    }
+                }
+                if best.is_some() {
+                    return best;
+                }
             }
             // Leave the cell through the nearer boundary.
-            let t_exit = t_max_x.min(t_max_y);
-            if t_exit > t1 {
+            if t_exit >= t1 {
                 return None;
             }
+            t_enter = t_exit;
             if t_max_x < t_max_y {
                 i += step_i;
                 t_max_x += t_dx;
@@ -205,26 +229,55 @@ mod tests {
         let mesh = TwoLevelBvh::build(&[tris], vec![rec], None);
         let mut rng = ballast_core::Rng::from_seed(5);
         let (mut hits, mut n) = (0, 0);
-        for _ in 0..4000 {
-            let o = Vec3A::new(
-                rng.range(-0.2, 0.2) as f32,
-                rng.range(-0.2, 0.2) as f32,
-                rng.range(-0.01, 0.1) as f32,
-            );
-            let d = Vec3A::from(rng.unit_vector().map(|x| x as f32));
-            let want = mesh.intersect(&Ray::new(o, d, f32::INFINITY));
-            let got = acc.intersect(o, d, f32::INFINITY);
-            n += 1;
-            match (want, got) {
-                (None, None) => {}
-                (Some(w), Some((t, id))) => {
-                    hits += 1;
-                    assert!((w.t - t).abs() < 1e-6, "t {} vs {t}", w.t);
-                    assert_eq!(mesh.triangle(w.instance, w.triangle), acc.triangle(id));
+        // Random rays through the band, plus the rays a renderer casts most: grazing ones that
+        // cross many cells inside the band, ones leaving the surface (shadow and bounce rays),
+        // vertical ones and exactly horizontal ones.
+        for kind in 0..5 {
+            for _ in 0..4000 {
+                let mut o = Vec3A::new(
+                    rng.range(-0.2, 0.2) as f32,
+                    rng.range(-0.2, 0.2) as f32,
+                    rng.range(-0.01, 0.1) as f32,
+                );
+                let mut d = Vec3A::from(rng.unit_vector().map(|x| x as f32));
+                match kind {
+                    1 => {
+                        o.z = rng.range(0.0, 0.04) as f32;
+                        d.z *= 0.02;
+                    }
+                    2 => {
+                        o.x = rng.range(-0.1, 0.1) as f32;
+                        o.y = rng.range(-0.07, 0.1) as f32;
+                        if let Some(h) = mesh.intersect(&Ray::new(
+                            Vec3A::new(o.x, o.y, 1.0),
+                            -Vec3A::Z,
+                            f32::INFINITY,
+                        )) {
+                            o.z = 1.0 - h.t + 1e-5;
+                        }
+                        d.z = d.z.abs();
+                    }
+                    3 => d = Vec3A::new(0.0, 0.0, if d.z > 0.0 { 1.0 } else { -1.0 }),
+                    4 => {
+                        o.z = rng.range(0.0, 0.04) as f32;
+                        d.z = 0.0;
+                    }
+                    _ => {}
                 }
-                (w, g) => panic!("ray {o} {d}: mesh {w:?} vs field {g:?}"),
+                let want = mesh.intersect(&Ray::new(o, d, f32::INFINITY));
+                let got = acc.intersect(o, d, f32::INFINITY);
+                n += 1;
+                match (want, got) {
+                    (None, None) => {}
+                    (Some(w), Some((t, id))) => {
+                        hits += 1;
+                        assert!((w.t - t).abs() < 1e-6, "t {} vs {t}", w.t);
+                        assert_eq!(mesh.triangle(w.instance, w.triangle), acc.triangle(id));
+                    }
+                    (w, g) => panic!("kind {kind} ray {o} {d}: mesh {w:?} vs field {g:?}"),
+                }
             }
         }
-        assert!(hits > 300, "{hits} of {n}");
+        assert!(hits > 3000, "{hits} of {n}");
     }
 }
