@@ -16,7 +16,20 @@ use common::{assert_same, bin, check_with_python_tools, generate, ok, snapshot, 
 fn reference() -> &'static PathBuf {
     static REF: OnceLock<PathBuf> = OnceLock::new();
     REF.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("ballast-gen-ref-{}", std::process::id()));
+        // Under target/tmp, named by process so concurrent runs do not collide; folders of
+        // earlier runs whose process is gone are removed.
+        let base = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
+        if let Ok(entries) = std::fs::read_dir(base) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if let Some(pid) = name.strip_prefix("ballast-gen-ref-") {
+                    if !std::path::Path::new("/proc").join(pid).exists() {
+                        let _ = std::fs::remove_dir_all(e.path());
+                    }
+                }
+            }
+        }
+        let dir = base.join(format!("ballast-gen-ref-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let cfg = tiny_config(&dir, "");

@@ -49,7 +49,7 @@ impl DatasetLayout {
     pub fn prepare(&self) -> Result<(), DatasetError> {
         let dir = self.scenes_dir();
         std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
-        let probe = dir.join(format!(".write-test-{}", std::process::id()));
+        let probe = dir.join(format!(".write-test-{}", writer_tag()));
         std::fs::write(&probe, b"")
             .map_err(|e| io_err(&self.root, format!("not writable: {e}")))?;
         std::fs::remove_file(&probe).map_err(|e| io_err(&probe, e))
@@ -98,6 +98,27 @@ fn sync_dir(dir: &Path) {
     }
 }
 
+/// A name part unique to this write among every process on every node sharing the dataset:
+/// array tasks on different nodes of a cluster may have the same process id.
+fn writer_tag() -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    let host: String = host
+        .trim()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
+        .collect();
+    format!(
+        "{host}-{}-{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
 /// Writes `bytes` to `path` through a temporary file and a rename, so the file is never seen
 /// half written.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
@@ -105,7 +126,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", writer_tag()));
     if let Err(e) = std::fs::write(&tmp, bytes) {
         let _ = std::fs::remove_file(&tmp);
         return Err(io_err(path, e));
