@@ -55,8 +55,31 @@ impl DatasetLayout {
         std::fs::remove_file(&probe).map_err(|e| io_err(&probe, e))
     }
 
+    /// Claims scene `id` for this process: an exclusive advisory lock on `.locks/<id>.lock`
+    /// that the kernel releases when the process ends in any way (SIGKILL, a cancelled job).
+    /// `None` means another live process is working on the scene, so its partial folder must
+    /// be left alone: two runs over one folder (a resubmitted array task while the original
+    /// still runs, a retried pod whose first attempt lingers) never clobber each other. On a
+    /// filesystem without locks the claim is granted unchecked, as before locks existed.
+    pub fn lock_scene(&self, id: &str) -> Result<Option<SceneLock>, DatasetError> {
+        let dir = self.root.join(".locks");
+        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        let path = dir.join(format!("{id}.lock"));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| io_err(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => Ok(Some(SceneLock { _file: file })),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+            Err(std::fs::TryLockError::Error(_)) => Ok(Some(SceneLock { _file: file })),
+        }
+    }
+
     /// Starts (or restarts) scene `id`: a fresh, empty partial folder. Leftovers of an
-    /// interrupted attempt are removed; only the shard owning `id` ever writes it.
+    /// interrupted attempt are removed; call it only while holding the scene's lock.
     pub fn begin_scene(&self, id: &str) -> Result<PathBuf, DatasetError> {
         let p = self.partial_dir(id);
         if p.exists() {
@@ -88,6 +111,12 @@ impl DatasetLayout {
     pub fn abandon_scene(&self, id: &str) {
         let _ = std::fs::remove_dir_all(self.partial_dir(id));
     }
+}
+
+/// A claim on one scene ([`DatasetLayout::lock_scene`]), released when dropped.
+#[derive(Debug)]
+pub struct SceneLock {
+    _file: std::fs::File,
 }
 
 /// Flushes a folder's entries so a completed rename survives a crash (best effort: not every

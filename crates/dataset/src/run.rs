@@ -17,6 +17,8 @@ pub enum SceneOutcome {
     Skipped,
     /// Not started because another scene failed first.
     NotStarted,
+    /// Left alone: another live process holds its lock and is generating it.
+    Busy,
 }
 
 /// The outcome of every scene this shard owns, in plan order.
@@ -75,6 +77,22 @@ where
         if failed.load(Ordering::SeqCst) {
             return SceneOutcome::NotStarted;
         }
+        let lock = match layout.lock_scene(id) {
+            Ok(Some(lock)) => lock,
+            Ok(None) => return SceneOutcome::Busy,
+            Err(e) => {
+                failed.store(true, Ordering::SeqCst);
+                let mut slot = first_error.lock().expect("no panics while held");
+                if slot.as_ref().is_none_or(|(i, _)| index < *i) {
+                    *slot = Some((index, e));
+                }
+                return SceneOutcome::NotStarted;
+            }
+        };
+        // The process that held the lock before us may have completed the scene.
+        if layout.is_complete(id) {
+            return SceneOutcome::Skipped;
+        }
         let result = layout.begin_scene(id).and_then(|dir| {
             make(index, id, &dir).map_err(|message| DatasetError::Scene {
                 scene: id.clone(),
@@ -82,7 +100,7 @@ where
             })?;
             layout.commit_scene(id)
         });
-        match result {
+        let outcome = match result {
             Ok(_) => SceneOutcome::Generated,
             Err(e) => {
                 layout.abandon_scene(id);
@@ -93,7 +111,9 @@ where
                 }
                 SceneOutcome::NotStarted
             }
-        }
+        };
+        drop(lock);
+        outcome
     };
     std::thread::scope(|s| {
         for _ in 0..workers.clamp(1, owned.len().max(1)) {
@@ -156,6 +176,30 @@ mod tests {
             std::fs::read_to_string(l.scene_dir("s002").join("x.txt")).unwrap(),
             "2"
         );
+    }
+
+    #[test]
+    fn a_scene_another_process_is_generating_is_left_alone() {
+        let d = tempfile::tempdir().unwrap();
+        let l = DatasetLayout::new(d.path());
+        l.prepare().unwrap();
+        // Another run holds s001 and has written half of it.
+        let held = l.lock_scene("s001").unwrap().expect("free");
+        let p = l.begin_scene("s001").unwrap();
+        std::fs::write(p.join("half.txt"), "in progress").unwrap();
+        let make = |_: u64, _: &str, _: &Path| Ok(());
+        let r = run_scenes(&l, &ids(3), Shard::ALL, 2, make).unwrap();
+        assert_eq!(r.scenes[1], ("s001".to_string(), SceneOutcome::Busy));
+        assert_eq!(r.count(SceneOutcome::Generated), 2);
+        assert!(
+            p.join("half.txt").exists(),
+            "the other run's work was removed"
+        );
+        // Once that run is gone (its lock released), a re-run takes the scene over.
+        drop(held);
+        let r = run_scenes(&l, &ids(3), Shard::ALL, 2, make).unwrap();
+        assert_eq!(r.count(SceneOutcome::Generated), 1);
+        assert!(l.is_complete("s001") && !p.exists());
     }
 
     #[test]

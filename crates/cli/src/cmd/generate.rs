@@ -222,6 +222,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         report.count(SceneOutcome::Skipped),
         t0.elapsed().as_secs_f64()
     );
+    let busy: Vec<&str> = report
+        .scenes
+        .iter()
+        .filter(|s| s.1 == SceneOutcome::Busy)
+        .map(|s| s.0.as_str())
+        .collect();
+    if !busy.is_empty() {
+        eprintln!(
+            "{} scenes left alone: another live process is generating them ({})",
+            busy.len(),
+            busy.join(", ")
+        );
+    }
     if ids.iter().all(|id| layout.is_complete(id)) {
         let table = finalize(&layout, &ids, manifest_extra(&config))?;
         print_table(&layout, &table);
