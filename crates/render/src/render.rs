@@ -7,7 +7,7 @@ use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 
 use crate::accel::height_field::HeightFieldAccel;
-use crate::accel::{Accel, InstanceRecord, TwoLevelBvh};
+use crate::accel::{Accel, Backend, InstanceRecord, TwoLevelBvh};
 use crate::camera::Camera;
 use crate::film::Film;
 use crate::integrator::{trace_sample, PathSettings};
@@ -22,6 +22,7 @@ use crate::{RenderError, Result};
 /// number of cameras and lightings.
 pub struct PreparedScene {
     accel: Box<dyn Accel>,
+    backend: Backend,
     materials: Vec<PreparedMaterial>,
 }
 
@@ -29,8 +30,14 @@ impl PreparedScene {
     /// Validates `scene` and builds the two-level BVH: one BLAS per library shape and one for the
     /// floor plane (z = 0; just below the fines when there are fines, for oblique views past the
     /// field's edge), a TLAS over all instances and grains, and the fines height field, traced
-    /// by its own grid walk ([`crate::accel::height_field`]).
+    /// by its own grid walk ([`crate::accel::height_field`]). The backend is
+    /// [`Backend::from_env`]'s (environment `BALLAST_ACCEL`).
     pub fn build(scene: &RenderScene) -> Result<Self> {
+        Self::build_with(scene, Backend::from_env()?)
+    }
+
+    /// As [`PreparedScene::build`], traced with `backend`.
+    pub fn build_with(scene: &RenderScene, backend: Backend) -> Result<Self> {
         scene.validate()?;
         let mut shapes: Vec<Vec<[Vec3A; 3]>> = scene
             .shapes
@@ -92,9 +99,29 @@ impl PreparedScene {
             };
             (HeightFieldAccel::new(h), rec)
         });
-        let accel = Box::new(TwoLevelBvh::build(&shapes, records, height_field));
+        let accel: Box<dyn Accel> = match backend {
+            Backend::Obvhs => Box::new(TwoLevelBvh::build(&shapes, records, height_field)),
+            #[cfg(feature = "embree")]
+            Backend::Embree => {
+                // Particles and the floor become Embree instances; the grains, possibly
+                // millions, one instance array (see `accel::embree`).
+                let mut records = records;
+                let floor = records.pop().expect("the floor record is last");
+                let grains = records.split_off(scene.instances.len());
+                records.push(floor);
+                Box::new(crate::accel::embree::EmbreeAccel::build(
+                    &shapes,
+                    records,
+                    grains,
+                    height_field,
+                )?)
+            }
+            #[cfg(not(feature = "embree"))]
+            Backend::Embree => return Err(Backend::no_embree()),
+        };
         Ok(PreparedScene {
             accel,
+            backend,
             materials: PreparedMaterial::prepare_all(&scene.materials)?,
         })
     }
@@ -102,6 +129,11 @@ impl PreparedScene {
     /// The acceleration structure.
     pub fn accel(&self) -> &dyn Accel {
         self.accel.as_ref()
+    }
+
+    /// The backend the acceleration structure was built with.
+    pub fn backend(&self) -> Backend {
+        self.backend
     }
 
     /// The prepared materials, indexed like [`RenderScene::materials`].

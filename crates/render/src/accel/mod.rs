@@ -4,13 +4,87 @@
 //! The default, [`two_level::TwoLevelBvh`], is a two-level BVH on obvhs 0.4 compressed wide
 //! BVHs: one BLAS per library shape, shared by all its instances, and a TLAS over instance
 //! bounding boxes; rays are carried into a shape's frame by the instance's inverse similarity.
+//! With the cargo feature `embree`, [`embree::EmbreeAccel`] implements the same layout on
+//! Embree 3 and becomes the default; [`Backend`] picks one (environment `BALLAST_ACCEL`).
+//! Both trace the fines height field with the same DDA, first.
+//!
+//! The backends intersect triangles with different arithmetic, so images differ between them in
+//! the last bits (hits agree to ~1e-6 relative in t); each is deterministic on its own, whatever
+//! the thread count. Render all shards of a dataset with the same backend.
 
+#[cfg(feature = "embree")]
+pub mod embree;
 pub mod height_field;
 pub mod two_level;
 
 use glam::Vec3A;
 
 pub use two_level::{InstanceRecord, TwoLevelBvh};
+
+use crate::{RenderError, Result};
+
+/// The implementation of [`Accel`] a scene is traced with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// [`TwoLevelBvh`] on obvhs (pure Rust, always available).
+    Obvhs,
+    /// `embree::EmbreeAccel` (only in builds with the cargo feature `embree`).
+    Embree,
+}
+
+impl Backend {
+    /// The environment variable that overrides [`Backend::default_for_build`].
+    pub const ENV: &'static str = "BALLAST_ACCEL";
+
+    /// Embree in builds with the `embree` feature (it is faster), obvhs otherwise.
+    pub fn default_for_build() -> Backend {
+        if cfg!(feature = "embree") {
+            Backend::Embree
+        } else {
+            Backend::Obvhs
+        }
+    }
+
+    /// `BALLAST_ACCEL` (`obvhs` or `embree`) if set, else [`Backend::default_for_build`].
+    /// An unknown name, or `embree` in a build without the feature, is an error naming it.
+    pub fn from_env() -> Result<Backend> {
+        match std::env::var(Self::ENV) {
+            Ok(v) => Backend::parse(&v),
+            Err(std::env::VarError::NotPresent) => Ok(Backend::default_for_build()),
+            Err(e) => Err(RenderError::InvalidSetting(format!("{}: {e}", Self::ENV))),
+        }
+    }
+
+    /// A backend by name (`obvhs` or `embree`), checked against this build.
+    pub fn parse(name: &str) -> Result<Backend> {
+        match name.trim() {
+            "obvhs" => Ok(Backend::Obvhs),
+            "embree" if cfg!(feature = "embree") => Ok(Backend::Embree),
+            "embree" => Err(Self::no_embree()),
+            other => Err(RenderError::InvalidSetting(format!(
+                "{}={other:?}: unknown ray-tracing backend (expected \"obvhs\" or \"embree\")",
+                Self::ENV
+            ))),
+        }
+    }
+
+    /// The error for asking a build without the `embree` feature for Embree.
+    pub(crate) fn no_embree() -> RenderError {
+        RenderError::InvalidSetting(format!(
+            "{}=embree: this build has no Embree backend (build with `--features embree`, \
+             which needs the system library libembree-dev)",
+            Self::ENV
+        ))
+    }
+
+    /// The backend's name, as [`Backend::parse`] reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Obvhs => "obvhs",
+            Backend::Embree => "embree",
+        }
+    }
+}
 
 /// A ray `origin + t dir`, t in (0, tmax]. `dir` need not be unit length.
 #[derive(Debug, Clone, Copy)]
@@ -51,4 +125,29 @@ pub trait Accel: Send + Sync {
     fn instance(&self, i: u32) -> &InstanceRecord;
     /// The three vertices (shape frame) of triangle `tri` of instance `i`'s shape.
     fn triangle(&self, i: u32, tri: u32) -> [Vec3A; 3];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backend_names_parse_and_bad_ones_are_named_in_the_error() {
+        assert_eq!(Backend::parse("obvhs").unwrap(), Backend::Obvhs);
+        assert_eq!(
+            Backend::parse(Backend::Obvhs.name()).unwrap(),
+            Backend::Obvhs
+        );
+        let e = Backend::parse("optix").unwrap_err().to_string();
+        assert!(e.contains("BALLAST_ACCEL") && e.contains("optix"), "{e}");
+        let embree = Backend::parse("embree");
+        if cfg!(feature = "embree") {
+            assert_eq!(embree.unwrap(), Backend::Embree);
+            assert_eq!(Backend::default_for_build(), Backend::Embree);
+        } else {
+            let e = embree.unwrap_err().to_string();
+            assert!(e.contains("--features embree"), "{e}");
+            assert_eq!(Backend::default_for_build(), Backend::Obvhs);
+        }
+    }
 }
