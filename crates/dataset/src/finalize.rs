@@ -73,6 +73,9 @@ pub fn finalize(
         }],
     };
     let mut summaries = Vec::new();
+    // Which ray-tracing backends made the scenes: they round differently, so a dataset
+    // assembled from shards of different builds says so.
+    let mut accels: std::collections::BTreeSet<String> = Default::default();
     for id in ids {
         let dir = layout.scene_dir(id);
         let frag: CocoFragment = read_json(&dir.join("coco.json"))?;
@@ -82,6 +85,9 @@ pub fn finalize(
         let summary: SceneSummary = serde_json::from_value(scene["summary"].clone())
             .map_err(|e| io_err(&dir.join("scene.json"), e))?;
         summaries.push(summary);
+        if let Some(a) = scene["render"]["accel"].as_str() {
+            accels.insert(a.to_string());
+        }
     }
     let coco_dir = layout.root.join("coco");
     std::fs::create_dir_all(&coco_dir).map_err(|e| io_err(&coco_dir, e))?;
@@ -141,6 +147,7 @@ pub fn finalize(
             "masks_dropped": dropped,
         },
         "coco": "coco/annotations.json",
+        "render_accel": accels,
     });
     if let (Value::Object(m), Value::Object(extra)) = (&mut manifest, manifest_extra) {
         for (k, v) in extra {

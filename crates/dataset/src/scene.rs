@@ -499,6 +499,8 @@ pub fn generate_scene(
             "max_deviation": { "sieve_mm": scene.psd_max_deviation.0 * 1e3, "points": scene.psd_max_deviation.1 },
         },
         "cameras": { "top": top, "heightmap": hcam },
+        // Backends round differently, so a dataset's scenes must all come from one of them.
+        "render": { "accel": prepared.backend().name() },
         "timings": {
             "pile_s": t_pile, "render_s": t_render, "masks_s": t_masks,
             "heightmap_pointcloud_s": t_labels, "export_s": t_export,
