@@ -342,3 +342,67 @@ fn a_full_disk_fails_cleanly_and_leaves_completed_scenes_intact() {
     assert!(intact, "the completed scene changed");
     assert!(!second, "a partial scene was left in place");
 }
+
+#[test]
+fn render_of_a_generated_scene_reproduces_its_images_and_takes_new_settings() {
+    let r = reference();
+    let scene = r.join("scenes/s00000-fi7");
+    let tmp = tempfile::tempdir().unwrap();
+    // At the dataset's resolution and spp, with the scene's own lightings and seed (the
+    // defaults), the poses, fines and grains read back from scene.json and grains.bin give
+    // the very bytes generate wrote.
+    let same = tmp.path().join("same");
+    let o = bin()
+        .args(["render", "--resolution", "96", "--spp", "2", "--out"])
+        .arg(&same)
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "rgb_sun.png",
+        "rgb_overcast.png",
+        "rgb_sun_2.png",
+        "instance.png",
+        "depth.exr",
+        "camera.json",
+    ] {
+        assert!(
+            std::fs::read(same.join(f)).unwrap() == std::fs::read(scene.join(f)).unwrap(),
+            "{f} differs from the generated one"
+        );
+    }
+    // Another lighting and resolution, from the scene.json path itself.
+    let other = tmp.path().join("other");
+    let o = bin()
+        .args([
+            "render",
+            "--resolution",
+            "48",
+            "--spp",
+            "1",
+            "--lighting",
+            "shade",
+        ])
+        .arg("--out")
+        .arg(&other)
+        .arg(scene.join("scene.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(other.join("rgb_shade.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (48, 48));
+    // A scene folder copied out of its dataset has no config.toml to name its library.
+    let lone = tmp.path().join("lone/scenes/s00000-fi7");
+    std::fs::create_dir_all(&lone).unwrap();
+    std::fs::copy(scene.join("scene.json"), lone.join("scene.json")).unwrap();
+    let o = bin()
+        .args(["render", "--out"])
+        .arg(tmp.path().join("x"))
+        .arg(&lone)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("config.toml"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -13,6 +13,7 @@ pub mod layout;
 pub mod recipe;
 pub mod render_scene;
 pub mod run;
+pub mod saved;
 pub mod scene;
 pub mod shard;
 

@@ -2,7 +2,7 @@
 //! particle, the fines surface sampled as a height field, grains as instances, materials from
 //! the scene recipe.
 
-use ballast_pile::{Particle, Pile};
+use ballast_pile::{Container as PileContainer, FinesSurface, Grains, Particle, Pile};
 use ballast_render::material::{Look, Material};
 use ballast_render::{Container, Grain, HeightField, Instance, RenderScene, ShapeMesh, Transform};
 use ballast_shapes::Library;
@@ -27,7 +27,36 @@ fn transform(p: &Particle) -> Transform {
 /// The render scene of `pile`. Coarse particles carry their ids (1..N) into the instance pass;
 /// small particles and grains are fines (id 0), as only particles > 9.5 mm are annotated.
 pub fn build(pile: &Pile, lib: &Library, recipe: &SceneRecipe) -> RenderScene {
-    let c = &pile.container;
+    build_parts(
+        &PileParts {
+            container: &pile.container,
+            particles: &pile.particles,
+            small: &pile.small,
+            fines: &pile.fines,
+            grains: &pile.grains,
+        },
+        lib,
+        recipe,
+    )
+}
+
+/// What the renderer needs of a pile: the parts a saved `scene.json` and `grains.bin` hold.
+pub struct PileParts<'a> {
+    /// The container.
+    pub container: &'a PileContainer,
+    /// Coarse particles (ids 1..N).
+    pub particles: &'a [Particle],
+    /// Small particles.
+    pub small: &'a [Particle],
+    /// The fines surface.
+    pub fines: &'a FinesSurface,
+    /// The grains.
+    pub grains: &'a Grains,
+}
+
+/// [`build`] from the parts of a pile.
+pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> RenderScene {
+    let c = pile.container;
     let container = Container {
         size: [c.width as f32, c.depth as f32],
         wall_height: c.wall_height as f32,

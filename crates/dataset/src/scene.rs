@@ -163,25 +163,10 @@ pub fn plan_scene(
         }
         _ => Camera::top_down_pinhole(&rs.container, res, res, 40.0),
     };
-    let mut setups = recipe
-        .lightings
-        .iter()
-        .map(LightSetup::build)
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("lighting: {e}"))?;
-    // Several lightings of one kind (e.g. two suns at different places) need distinct image
-    // names: rgb_sun.png, rgb_sun_2.png.
-    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
-    for s in &mut setups {
-        let n = seen.entry(s.name.clone()).or_insert(0);
-        *n += 1;
-        if *n > 1 {
-            s.name = format!("{}_{n}", s.name);
-        }
-    }
+    let setups = LightSetup::build_all(&recipe.lightings).map_err(|e| format!("lighting: {e}"))?;
     let settings = RenderSettings {
         spp: config.render.spp,
-        seed: recipe.render_seed,
+        seed: ballast_render::job::view_seed(recipe.render_seed, 0),
         ..RenderSettings::default()
     };
     Ok(ScenePlan {

@@ -159,16 +159,29 @@ pub fn read_scene(path: &Path) -> Result<RenderScene> {
     })
 }
 
-/// Runs the job.
+/// The sampler seed of view `k` of a job seeded `seed`: each view gets its own stream.
+/// `generate` seeds its top view the same way, so `render` of a generated scene with its
+/// recipe's seed reproduces the dataset's images byte for byte.
+pub fn view_seed(seed: u64, k: usize) -> u64 {
+    crate::sampler::mix64(seed ^ k as u64)
+}
+
+/// Runs the job on the scene file `job.scene`.
 pub fn run_job(job: &RenderJob) -> Result<JobReport> {
+    let t0 = Instant::now();
+    let scene = read_scene(&job.scene)?;
+    run_job_on(job, scene, t0)
+}
+
+/// Runs the job on `scene`, already read (e.g. rebuilt from a generated scene folder);
+/// `job.scene` names it in errors. `t0` is when reading began (for `build_seconds`).
+pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Result<JobReport> {
     if job.resolution == 0 || job.resolution > 16384 {
         return Err(RenderError::InvalidSetting(format!(
             "resolution {} must be in 1..=16384",
             job.resolution
         )));
     }
-    let t0 = Instant::now();
-    let mut scene = read_scene(&job.scene)?;
     apply_texture_folders(&mut scene, &job.textures)?;
     let prepared = PreparedScene::build(&scene).map_err(|e| match e {
         RenderError::InvalidScene(s) => RenderError::SceneRead {
@@ -177,11 +190,7 @@ pub fn run_job(job: &RenderJob) -> Result<JobReport> {
         },
         e => e,
     })?;
-    let lights = job
-        .lightings
-        .iter()
-        .map(LightSetup::build)
-        .collect::<Result<Vec<_>>>()?;
+    let lights = LightSetup::build_all(&job.lightings)?;
     let build_seconds = t0.elapsed().as_secs_f64();
     let settings = RenderSettings {
         spp: job.spp,
@@ -193,9 +202,8 @@ pub fn run_job(job: &RenderJob) -> Result<JobReport> {
     let mut files = Vec::new();
     let mut views = Vec::new();
     for (k, cam) in cams.iter().enumerate() {
-        // Each view gets its own sampler stream.
         let s = RenderSettings {
-            seed: crate::sampler::mix64(settings.seed ^ k as u64),
+            seed: view_seed(settings.seed, k),
             ..settings.clone()
         };
         let out = render_setups(&prepared, cam, &lights, &s)?;

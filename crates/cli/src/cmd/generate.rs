@@ -11,7 +11,6 @@ use ballast_dataset::finalize::finalize;
 use ballast_dataset::scene::generate_scene;
 use ballast_dataset::{run_scenes, DatasetLayout, SceneOutcome, Shard};
 use ballast_grading::{Gradation, GradationSpec};
-use ballast_shapes::Library;
 
 /// Generate a dataset (with no arguments: a small one on the built-in defaults).
 #[derive(clap::Args)]
@@ -143,18 +142,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     layout.prepare()?;
     pin_config(&layout, &config)?;
     let t0 = Instant::now();
-    let library = if config.library.source == "builtin" {
-        if config.library.count == ballast_shapes::DEFAULT_COUNT
-            && config.library.seed == ballast_shapes::BUILTIN_SEED
-        {
-            Library::builtin()
-        } else {
-            Library::procedural(config.library.count, config.library.seed)?
-        }
-    } else {
-        let dir = base.join(&config.library.source);
-        Library::load(&dir).with_context(|| format!("library {}", dir.display()))?
-    };
+    let library =
+        ballast_dataset::saved::library_for(&config, &base).map_err(anyhow::Error::msg)?;
     let owned = (0..ids.len() as u64).filter(|&i| shard.owns(i)).count();
     eprintln!(
         "generating {owned} of {} scenes (shard {shard}) into {} with {} shapes",

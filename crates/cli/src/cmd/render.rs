@@ -1,21 +1,25 @@
 //! `ballast-synth render`: path-trace a scene file under several lightings, with exact
 //! instance-id, depth and normal passes and the camera of every image.
 //!
-//! Until the pile stage's `scene.json` exists, SCENE is the JSON serialisation of
-//! `ballast_render::RenderScene` (documented in `ballast_render::scene`); `--demo N` writes such
-//! a file with N procedural rocks, so the command can be tried end to end.
+//! SCENE is either a generated scene (its folder `<dataset>/scenes/<id>` or that folder's
+//! `scene.json`: poses, fines and grains are read back, the library comes from the dataset's
+//! `config.toml`), or the JSON serialisation of `ballast_render::RenderScene` (documented in
+//! `ballast_render::scene`); `--demo N` writes such a file with N procedural rocks. A generated
+//! scene re-rendered at its dataset's resolution and spp, with its own lightings and seed (the
+//! defaults), reproduces the dataset's images byte for byte.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
+use ballast_dataset::saved::{is_saved_scene, load_saved_scene};
 use ballast_render::integrator::PathSettings;
-use ballast_render::job::{run_job, RenderJob, TextureFolders, Views};
+use ballast_render::job::{run_job, run_job_on, RenderJob, TextureFolders, Views};
 use ballast_render::light::LightingSpec;
 
 /// Arguments.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scene file (JSON RenderScene).
+    /// A generated scene (folder or its scene.json) or a RenderScene JSON file.
     pub scene: PathBuf,
     /// Output folder: rgb_<lighting>.png, instance.png, depth.exr, normal.exr, camera.json, render.json.
     #[arg(long, default_value = "render-out")]
@@ -26,15 +30,16 @@ pub struct Args {
     /// Samples per pixel.
     #[arg(long, default_value_t = 16)]
     pub spp: u32,
-    /// Comma-separated lightings: sun, sun:ELEV:AZ (degrees), overcast, shade, uniform, hdr:FILE (.hdr/.exr).
-    #[arg(long, default_value = "sun,overcast,shade")]
-    pub lighting: String,
+    /// Comma-separated lightings: sun, sun:ELEV:AZ (degrees), overcast, shade, uniform, hdr:FILE
+    /// (.hdr/.exr). Default: a generated scene's own lightings, else sun,overcast,shade.
+    #[arg(long)]
+    pub lighting: Option<String>,
     /// Views: topdown (pinhole), ortho (line scan) or ring:N (oblique views for point clouds).
     #[arg(long, default_value = "topdown")]
     pub camera: String,
-    /// Sampler seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Sampler seed. Default: a generated scene's own render seed, else 0.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Worker threads (0 = all cores); the images do not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -64,7 +69,7 @@ pub struct Args {
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(n) = args.demo {
-        let scene = ballast_render::test_scene::rock_scene(n, 0.5, true, args.seed);
+        let scene = ballast_render::test_scene::rock_scene(n, 0.5, true, args.seed.unwrap_or(0));
         let text = serde_json::to_string(&scene)?;
         std::fs::write(&args.scene, text)
             .with_context(|| format!("writing {}", args.scene.display()))?;
@@ -77,14 +82,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.max_depth == 0 {
         anyhow::bail!("--max-depth must be >= 1");
     }
+    let t0 = std::time::Instant::now();
+    let saved = if is_saved_scene(&args.scene) {
+        Some(load_saved_scene(&args.scene).map_err(anyhow::Error::msg)?)
+    } else {
+        None
+    };
+    let lightings = match (&args.lighting, &saved) {
+        (Some(l), _) => LightingSpec::parse_list(l).context("--lighting")?,
+        (None, Some(s)) => s.recipe.lightings.clone(),
+        (None, None) => LightingSpec::parse_list("sun,overcast,shade").expect("valid list"),
+    };
+    let seed = args
+        .seed
+        .or(saved.as_ref().map(|s| s.recipe.render_seed))
+        .unwrap_or(0);
     let job = RenderJob {
         scene: args.scene.clone(),
         out: args.out.clone(),
         resolution: args.resolution,
         spp: args.spp,
-        lightings: LightingSpec::parse_list(&args.lighting).context("--lighting")?,
+        lightings,
         views: Views::parse(&args.camera).context("--camera")?,
-        seed: args.seed,
+        seed,
         threads: args.threads,
         linear_exr: args.exr,
         exposure_ev: args.exposure_ev,
@@ -98,7 +118,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             tile_m: args.texture_tile,
         },
     };
-    let report = run_job(&job).with_context(|| format!("rendering {}", args.scene.display()))?;
+    let report = match saved {
+        Some(s) => run_job_on(&job, s.render, t0),
+        None => run_job(&job),
+    }
+    .with_context(|| format!("rendering {}", args.scene.display()))?;
     let rays: u64 = report.views.iter().map(|v| v.rays).sum();
     let secs: f64 = report.views.iter().map(|v| v.seconds).sum();
     println!(

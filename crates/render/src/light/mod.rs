@@ -168,6 +168,21 @@ pub struct LightSetup {
 }
 
 impl LightSetup {
+    /// Builds the lights of every spec, naming them uniquely for their image files: several
+    /// lightings of one kind (two suns at different places) become `sun`, `sun_2`, ...
+    pub fn build_all(specs: &[LightingSpec]) -> Result<Vec<Self>> {
+        let mut setups = specs.iter().map(Self::build).collect::<Result<Vec<_>>>()?;
+        let mut seen: std::collections::BTreeMap<String, usize> = Default::default();
+        for s in &mut setups {
+            let n = seen.entry(s.name.clone()).or_insert(0);
+            *n += 1;
+            if *n > 1 {
+                s.name = format!("{}_{n}", s.name);
+            }
+        }
+        Ok(setups)
+    }
+
     /// Builds the lights of `spec` (loads HDR files).
     pub fn build(spec: &LightingSpec) -> Result<Self> {
         let rad = |deg: f32| deg.to_radians();

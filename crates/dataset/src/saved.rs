@@ -1,0 +1,170 @@
+//! Reading a generated scene back for re-rendering (`ballast-synth render scenes/<id>`): the
+//! poses in its `scene.json`, the grains in its `grains.bin` and the library named by the
+//! dataset's `config.toml` rebuild exactly the renderer's input that `generate` used, so a scene
+//! can be rendered again under other lightings, resolutions or views without re-running physics
+//! (and whatever version of the physics made it).
+
+use std::path::{Path, PathBuf};
+
+use ballast_pile::{Container, FinesSurface, Grains, Particle};
+use ballast_render::RenderScene;
+use ballast_shapes::Library;
+use serde::Deserialize;
+
+use crate::config::Config;
+use crate::recipe::SceneRecipe;
+use crate::render_scene::{build_parts, PileParts};
+
+/// A generated scene, ready to render.
+pub struct SavedScene {
+    /// The scene folder.
+    pub dir: PathBuf,
+    /// Its recipe (looks, lightings, seeds).
+    pub recipe: SceneRecipe,
+    /// The renderer's input, as `generate` built it.
+    pub render: RenderScene,
+}
+
+/// The shape library a config names: the built-in one, a procedural one or a folder (relative
+/// to `base`, the folder of the config file).
+pub fn library_for(config: &Config, base: &Path) -> Result<Library, String> {
+    let l = &config.library;
+    if l.source == "builtin" {
+        if l.count == ballast_shapes::DEFAULT_COUNT && l.seed == ballast_shapes::BUILTIN_SEED {
+            Ok(Library::builtin())
+        } else {
+            Library::procedural(l.count, l.seed).map_err(|e| format!("library: {e}"))
+        }
+    } else {
+        let dir = base.join(&l.source);
+        Library::load(&dir).map_err(|e| format!("library {}: {e}", dir.display()))
+    }
+}
+
+/// The parts of `scene.json` the renderer needs.
+#[derive(Deserialize)]
+struct SceneFile {
+    recipe: SceneRecipe,
+    pile: PileSection,
+    particles: Vec<ParticleEntry>,
+}
+
+#[derive(Deserialize)]
+struct PileSection {
+    container: Container,
+    fines: FinesSurface,
+    small_particles: Vec<Particle>,
+}
+
+#[derive(Deserialize)]
+struct ParticleEntry {
+    id: u32,
+    shape: u32,
+    size_mm: f64,
+    mass_kg: f64,
+    translation: [f64; 3],
+    rotation: [f64; 4],
+    scale: f64,
+}
+
+/// Is `path` a generated scene: a folder holding `scene.json`, or such a `scene.json`?
+pub fn is_saved_scene(path: &Path) -> bool {
+    scene_json(path).is_some_and(|p| {
+        std::fs::read_to_string(p)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .is_some_and(|v| v.get("recipe").is_some() && v.get("particles").is_some())
+    })
+}
+
+fn scene_json(path: &Path) -> Option<PathBuf> {
+    if path.is_dir() {
+        let p = path.join("scene.json");
+        p.is_file().then_some(p)
+    } else {
+        path.is_file().then(|| path.to_path_buf())
+    }
+}
+
+/// Loads the generated scene at `path` (its folder or its `scene.json`). The library comes
+/// from the dataset's `config.toml` two folders up (`<dataset>/scenes/<id>/`); every error
+/// names the file and what is wrong with it.
+pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
+    let json =
+        scene_json(path).ok_or_else(|| format!("{}: no scene.json there", path.display()))?;
+    let dir = json
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let text = std::fs::read_to_string(&json).map_err(|e| format!("{}: {e}", json.display()))?;
+    let file: SceneFile =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json.display()))?;
+    let root = dir
+        .parent()
+        .and_then(Path::parent)
+        .ok_or_else(|| format!("{}: not inside a dataset's scenes/ folder", dir.display()))?;
+    let config_path = root.join("config.toml");
+    let config = Config::load(&config_path).map_err(|e| {
+        format!(
+            "{e} (a generated scene is read with its dataset's config.toml, which names the shape library of {})",
+            json.display()
+        )
+    })?;
+    let lib = library_for(&config, root)?;
+    let grains_path = dir.join("grains.bin");
+    let grains = match std::fs::File::open(&grains_path) {
+        Ok(f) => Grains::read(std::io::BufReader::new(f))
+            .map_err(|e| format!("{}: {e}", grains_path.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Grains::default(),
+        Err(e) => return Err(format!("{}: {e}", grains_path.display())),
+    };
+    let n = lib.shapes.len() as u32;
+    let bad_shape = |what: &str, id: u32, shape: u32| {
+        format!(
+            "{}: {what} {id} uses shape {shape}, but the library of {} has {n} shapes",
+            json.display(),
+            config_path.display()
+        )
+    };
+    let particles: Vec<Particle> = file
+        .particles
+        .iter()
+        .map(|p| Particle {
+            id: p.id,
+            shape: p.shape,
+            scale: p.scale,
+            size: p.size_mm * 1e-3,
+            mass: p.mass_kg,
+            translation: p.translation,
+            rotation: p.rotation,
+        })
+        .collect();
+    for p in particles.iter().chain(&file.pile.small_particles) {
+        if p.shape >= n {
+            return Err(bad_shape("particle", p.id, p.shape));
+        }
+    }
+    if let Some(g) = grains.items.iter().find(|g| g.shape as u32 >= n) {
+        return Err(format!(
+            "{}: a grain uses shape {}, but the library has {n} shapes",
+            grains_path.display(),
+            g.shape
+        ));
+    }
+    let render = build_parts(
+        &PileParts {
+            container: &file.pile.container,
+            particles: &particles,
+            small: &file.pile.small_particles,
+            fines: &file.pile.fines,
+            grains: &grains,
+        },
+        &lib,
+        &file.recipe,
+    );
+    Ok(SavedScene {
+        dir,
+        recipe: file.recipe,
+        render,
+    })
+}
