@@ -14,10 +14,10 @@
 use std::time::Instant;
 
 use ballast_dataset::config::Config;
+use ballast_dataset::saved::library_for;
 use ballast_dataset::scene::plan_scene;
 use ballast_render::render::render_setups;
 use ballast_render::{PreparedScene, RenderSettings};
-use ballast_shapes::Library;
 
 /// Process CPU time (user + system) in seconds, from /proc/self/stat (Linux, USER_HZ = 100).
 fn cpu_seconds() -> f64 {
@@ -64,11 +64,11 @@ fn main() {
     let g = config.gradations[(index / config.scenes_per_gradation as u64) as usize]
         .resolve(std::path::Path::new("."))
         .expect("gradation");
-    let lib = if config.library.source == "builtin" {
-        Library::builtin()
-    } else {
-        Library::load(std::path::Path::new(&config.library.source)).expect("library")
-    };
+    let base = std::env::var("BENCH_CONFIG")
+        .ok()
+        .and_then(|p| std::path::Path::new(&p).parent().map(|d| d.to_path_buf()))
+        .unwrap_or_default();
+    let lib = library_for(&config, &base).expect("library");
     let plan = plan_scene(&config, &lib, &g, index, id).expect("scene");
     let t = Instant::now();
     let prepared = PreparedScene::build(&plan.render).expect("render scene");
