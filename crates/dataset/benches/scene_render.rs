@@ -11,6 +11,7 @@
 //! (plan index, 0), and overrides BENCH_LAYOUT (paper), BENCH_FI (fi23), BENCH_RES (500),
 //! BENCH_SPP (16), BENCH_LIGHTINGS (sun,sun,overcast,shade), BENCH_THREADS (0 = all).
 
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use ballast_dataset::config::Config;
@@ -38,23 +39,33 @@ fn env(k: &str, d: &str) -> String {
     std::env::var(k).unwrap_or_else(|_| d.to_string())
 }
 
+/// The scene `BENCH_FI` / `BENCH_LAYOUT` / `BENCH_RES` / `BENCH_SPP` / `BENCH_LIGHTINGS` describe.
+fn default_config() -> Config {
+    let text = format!(
+        "seed = 1\ngradations = [\"{}\"]\n[pile]\nlayout = \"{}\"\n[render]\nresolution = {}\nspp = {}\nlightings = [{}]\n",
+        env("BENCH_FI", "fi23"),
+        env("BENCH_LAYOUT", "paper"),
+        env("BENCH_RES", "500"),
+        env("BENCH_SPP", "16"),
+        env("BENCH_LIGHTINGS", "sun,sun,overcast,shade")
+            .split(',')
+            .map(|l| format!("\"{l}\""))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Config::parse(&text, "the BENCH_* variables").expect("config")
+}
+
 fn main() {
-    let text = match std::env::var("BENCH_CONFIG") {
-        Ok(path) => std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}")),
-        Err(_) => format!(
-            "seed = 1\ngradations = [\"{}\"]\n[pile]\nlayout = \"{}\"\n[render]\nresolution = {}\nspp = {}\nlightings = [{}]\n",
-            env("BENCH_FI", "fi23"),
-            env("BENCH_LAYOUT", "paper"),
-            env("BENCH_RES", "500"),
-            env("BENCH_SPP", "16"),
-            env("BENCH_LIGHTINGS", "sun,sun,overcast,shade")
-                .split(',')
-                .map(|l| format!("\"{l}\""))
-                .collect::<Vec<_>>()
-                .join(", ")
+    // Relative paths in a config (gradation files, a library folder) are resolved against the
+    // config's folder, as `generate` does.
+    let (config, base) = match std::env::var_os("BENCH_CONFIG").map(PathBuf::from) {
+        Some(path) => (
+            Config::load(&path).expect("config"),
+            path.parent().map(Path::to_path_buf).unwrap_or_default(),
         ),
+        None => (default_config(), PathBuf::from(".")),
     };
-    let config = Config::parse(&text, "BENCH_CONFIG").expect("config");
     let index: u64 = env("BENCH_SCENE", "0").parse().expect("BENCH_SCENE");
     let threads: usize = env("BENCH_THREADS", "0").parse().expect("BENCH_THREADS");
     let ids = config.scene_ids();
@@ -62,12 +73,8 @@ fn main() {
         .get(index as usize)
         .expect("BENCH_SCENE within the plan");
     let g = config.gradations[(index / config.scenes_per_gradation as u64) as usize]
-        .resolve(std::path::Path::new("."))
+        .resolve(&base)
         .expect("gradation");
-    let base = std::env::var("BENCH_CONFIG")
-        .ok()
-        .and_then(|p| std::path::Path::new(&p).parent().map(|d| d.to_path_buf()))
-        .unwrap_or_default();
     let lib = library_for(&config, &base).expect("library");
     let plan = plan_scene(&config, &lib, &g, index, id).expect("scene");
     let t = Instant::now();
