@@ -24,8 +24,11 @@ median() { sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (
 rows=()
 printf '%-4s %10s %10s %9s   %10s %10s %9s   %8s %8s\n' run A_wall A_cpu A_MiB B_wall B_cpu B_MiB wall_A/B cpu_A/B
 for i in $(seq 1 "$n"); do
-  read -r aw ac am <<<"$(run "$a" target/bench-pair-a.log)"
-  read -r bw bc bm <<<"$(run "$b" target/bench-pair-b.log)"
+  # Assigned first: a failing substitution inside a here-string would not stop the script.
+  ra=$(run "$a" target/bench-pair-a.log)
+  rb=$(run "$b" target/bench-pair-b.log)
+  read -r aw ac am <<<"$ra"
+  read -r bw bc bm <<<"$rb"
   rw=$(awk -v x="$aw" -v y="$bw" 'BEGIN {printf "%.3f", x / y}')
   rc=$(awk -v x="$ac" -v y="$bc" 'BEGIN {printf "%.3f", x / y}')
   printf '%-4s %10s %10s %9s   %10s %10s %9s   %8s %8s\n' "$i" "$aw" "$ac" "$am" "$bw" "$bc" "$bm" "$rw" "$rc"
