@@ -5,11 +5,12 @@
 //!
 //!     cargo bench -p ballast-dataset --bench scene_render
 //!     BENCH_LAYOUT=dense BENCH_FI=fi39 BENCH_RES=1000 cargo bench -p ballast-dataset --bench scene_render
-//!     BENCH_CONFIG=paper.toml BENCH_SCENE=3 cargo bench -p ballast-dataset --bench scene_render
+//!     BENCH_CONFIG=$PWD/bench/paper-spec/paper.toml BENCH_SCENE=3 cargo bench -p ballast-dataset --bench scene_render
 //!
-//! Environment: BENCH_CONFIG (a generate TOML; default the paper-spec scene below), BENCH_SCENE
-//! (plan index, 0), and overrides BENCH_LAYOUT (paper), BENCH_FI (fi23), BENCH_RES (500),
-//! BENCH_SPP (16), BENCH_LIGHTINGS (sun,sun,overcast,shade), BENCH_THREADS (0 = all).
+//! Environment: BENCH_CONFIG (a generate TOML; cargo bench runs in crates/dataset, so give an
+//! absolute path), BENCH_SCENE (plan index, 0), BENCH_THREADS (0 = all), and, without a config,
+//! BENCH_LAYOUT (paper), BENCH_FI (fi23), BENCH_RES (500), BENCH_SPP (16) and BENCH_LIGHTINGS
+//! (sun,sun,overcast,shade).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
