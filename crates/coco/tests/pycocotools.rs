@@ -13,18 +13,7 @@ use serde_json::Value;
 
 /// The Python interpreter with pycocotools, or `None` (skip) outside CI.
 fn python() -> Option<PathBuf> {
-    if let Ok(p) = std::env::var("BALLAST_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/venv/bin/python");
-    if venv.exists() {
-        return Some(venv);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set but no Python found (BALLAST_PYTHON or target/venv)");
-    }
-    eprintln!("skipping pycocotools interop test: no BALLAST_PYTHON and no target/venv");
-    None
+    ballast_core::interop::python("pycocotools interop test")
 }
 
 fn generate_cases() -> Option<tempfile::TempDir> {

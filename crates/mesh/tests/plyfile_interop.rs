@@ -9,18 +9,7 @@ use ballast_core::Unit;
 use ballast_mesh::TriMesh;
 
 fn python() -> Option<PathBuf> {
-    if let Ok(p) = std::env::var("BALLAST_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/venv/bin/python");
-    if venv.exists() {
-        return Some(venv);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set but no Python found (BALLAST_PYTHON or target/venv)");
-    }
-    eprintln!("skipping plyfile interop: no BALLAST_PYTHON and no target/venv");
-    None
+    ballast_core::interop::python("plyfile interop")
 }
 
 fn octahedron() -> TriMesh {
