@@ -94,3 +94,51 @@ fn unknown_unit_is_refused() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("ft"));
 }
+
+/// trimesh (with scipy's Qhull for the hull) on the same files gives the same volume, area and
+/// convexity: the figures researchers would otherwise compute in Python.
+#[test]
+fn morph_of_the_scans_agrees_with_trimesh_within_1e_6() {
+    let Some(py) = ballast_core::interop::python("trimesh morphology cross-check") else {
+        return;
+    };
+    let files = [scan("Ballast_1.obj"), scan("Ballast_41.obj")];
+    let out = bin()
+        .args(["morph", "--json", "--unit", "mm"])
+        .args(&files)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ours: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let script = "import json, sys, trimesh\n\
+                  rows = []\n\
+                  for f in sys.argv[1:]:\n    \
+                      m = trimesh.load(f, process=False, force='mesh')\n    \
+                      rows.append([m.volume, m.area, m.volume / m.convex_hull.volume])\n\
+                  print(json.dumps(rows))\n";
+    let t = std::process::Command::new(py)
+        .arg("-c")
+        .arg(script)
+        .args(&files)
+        .output()
+        .unwrap();
+    assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
+    let theirs: Vec<[f64; 3]> = serde_json::from_slice(&t.stdout).unwrap();
+    for (row, want) in ours.as_array().unwrap().iter().zip(&theirs) {
+        let m = &row["morphology"];
+        for (k, key) in ["volume", "area", "convexity"].iter().enumerate() {
+            let got = m[key].as_f64().unwrap();
+            let rel = (got - want[k]).abs() / want[k].abs();
+            assert!(
+                rel < 1e-6,
+                "{}: {key} {got} but trimesh says {}",
+                row["file"],
+                want[k]
+            );
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! The Rapier world: container, convex particle colliders, the drop / shake / settle loop.
 
 use crate::{Container, PileError, SettleStats, Shake};
-use ballast_shapes::Library;
+use ballast_shapes::{hull, Library};
 use rapier3d::prelude::*;
 
 /// Per-shape collision data, validated once: the hull rebuilt with parry's `try_convex_hull`
@@ -30,32 +30,36 @@ impl ShapeCache {
             };
             // The shapes' hulls are simplified and may leave render vertices slightly outside;
             // those vertices join the hull, so the collider contains the render mesh and
-            // render meshes cannot interpenetrate beyond the solver's own error.
+            // render meshes cannot interpenetrate beyond the solver's own error. The hull is
+            // rebuilt in f64 and checked (ballast_shapes::hull), then handed to parry as a
+            // convex mesh: parry's own hull is f32 and not reliable on such inputs.
             let mut src: Vec<[f64; 3]> = if s.hull.vertices.len() >= 4 {
                 s.hull.vertices.clone()
             } else {
                 s.mesh.vertices.clone()
             };
             if s.hull.vertices.len() >= 4 {
-                let planes = planes_of(&s.hull);
-                src.extend(s.mesh.vertices.iter().filter(|&&v| {
-                    planes
+                let excess = hull::plane_excess(&s.hull, &s.mesh.vertices);
+                src.extend(
+                    s.mesh
+                        .vertices
                         .iter()
-                        .map(|(n, d)| n[0] * v[0] + n[1] * v[1] + n[2] * v[2] - d)
-                        .fold(f64::NEG_INFINITY, f64::max)
-                        > 1e-4
-                }));
+                        .zip(excess)
+                        .filter(|(_, h)| *h > 1e-4)
+                        .map(|(v, _)| *v),
+                );
             }
-            let pts: Vec<Vector> = src
-                .iter()
-                .map(|v| Vector::new(v[0] as f32, v[1] as f32, v[2] as f32))
-                .collect();
-            let (hp, hi) = parry3d::transformation::try_convex_hull(&pts)
-                .map_err(|e| bad(format!("convex hull failed: {e:?}")))?;
-            let vol = mesh_volume(&hp, &hi);
+            let full = hull::convex_hull(&src).map_err(|e| bad(e.to_string()))?;
+            let vol = full.signed_volume();
             if !(vol.is_finite() && vol > 1e-6) {
                 return Err(bad(format!("hull volume {vol} is not positive")));
             }
+            let hp: Vec<Vector> = full
+                .vertices
+                .iter()
+                .map(|v| Vector::new(v[0] as f32, v[1] as f32, v[2] as f32))
+                .collect();
+            let hi = full.triangles;
             let r = s
                 .mesh
                 .vertices
@@ -83,40 +87,6 @@ impl ShapeCache {
         ColliderBuilder::convex_mesh(pts, &self.hull_indices[k])
             .map(|b| b.density((mass / vol) as f32))
     }
-}
-
-/// Outward face planes (unit normal, offset) of a convex mesh.
-fn planes_of(m: &ballast_mesh::TriMesh) -> Vec<([f64; 3], f64)> {
-    m.triangles
-        .iter()
-        .filter_map(|t| {
-            let [a, b, c] = t.map(|i| m.vertices[i as usize]);
-            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let n = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
-            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            (l > 1e-12).then(|| {
-                let n = [n[0] / l, n[1] / l, n[2] / l];
-                (n, n[0] * a[0] + n[1] * a[1] + n[2] * a[2])
-            })
-        })
-        .collect()
-}
-
-/// Volume of a closed outward-wound triangle mesh (divergence theorem), f64.
-fn mesh_volume(p: &[Vector], idx: &[[u32; 3]]) -> f64 {
-    idx.iter()
-        .map(|t| {
-            let a = p[t[0] as usize].as_dvec3();
-            let b = p[t[1] as usize].as_dvec3();
-            let c = p[t[2] as usize].as_dvec3();
-            a.dot(b.cross(c)) / 6.0
-        })
-        .sum()
 }
 
 /// A body to create.

@@ -73,4 +73,16 @@ fn main() {
     println!("hull faces {:?} median {}", range(&hf), median(hf.clone()));
     println!("hull excess (fraction of d_eq) {:?}", range(&ex));
     println!("hull volume / render hull volume {:?}", range(&hv));
+    // The convex hull alone (Qhull plus its validation) of every render mesh, one thread.
+    let t = Instant::now();
+    for s in &lib.shapes {
+        std::hint::black_box(ballast_shapes::hull::convex_hull(&s.mesh.vertices).expect("hull"));
+    }
+    let dt = t.elapsed().as_secs_f64();
+    println!(
+        "convex hull of the {} render meshes: {:.1} ms ({:.2} ms per mesh, one thread)",
+        lib.len(),
+        dt * 1e3,
+        dt * 1e3 / lib.len() as f64
+    );
 }

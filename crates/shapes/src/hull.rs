@@ -1,13 +1,20 @@
-//! Convex hulls in f64, and the simplified collision hull.
+//! Convex hulls in f64 (Qhull), validated, and the simplified collision hull.
 //!
-//! The hull is an incremental (beneath-beyond) construction in f64 written here rather than
-//! parry3d's `try_convex_hull`: parry works in f32 and, on our inputs (subdivided rocks with
-//! thousands of exactly coplanar facet points), returned non-convex "hulls" for 20 of the
-//! first 120 procedural rocks (vertices up to 0.9 d_eq outside their own face planes). Ours
-//! treats points within 1e-11 of the bbox diagonal of a face plane as on it, grows the
-//! visible region by flood fill from the most visible face (so it is always connected), and
-//! checks the result is a closed surface. Output vertices are bit-exact copies of the input
-//! points, so volumes and moments are f64-exact.
+//! The hull is Qhull's (the `qhull` crate, which compiles Qhull's own C sources: the library
+//! scipy and trimesh use). Measured on `shared/data/hull-cases`, the two shipped scans and the
+//! 120 render meshes of the built-in library before choosing (2026-12-15):
+//! - Qhull: every hull right (every point inside, volumes equal to scipy's within 1e-10);
+//!   ~1 ms per rock mesh.
+//! - parry3d-f64 0.31.1 (`try_convex_hull`): non-convex output on 30 of the 120 built-in rock
+//!   meshes (input points up to 2.3% of the diagonal outside), which have many exactly coplanar
+//!   facet points; 2-3x faster, but speed does not matter here.
+//! - the incremental hull written here before: hulls 1.9-2.1x too large on two of the four
+//!   hull-cases (a visible region that was not the true one on dented, subdivided meshes).
+//!
+//! Every hull is checked before it is returned ([`validate`]): closed, outward-wound, every
+//! input point inside every face plane, so a wrong hull is an error and never a silent number.
+//! Output vertices are bit-exact copies of the input points, so volumes and moments are
+//! f64-exact.
 
 use std::collections::HashMap;
 
@@ -18,71 +25,30 @@ use crate::geom::{cross, dot, norm, sub};
 /// Why a hull could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum HullError {
-    /// Fewer than four points, all coplanar, or a numerically inconsistent hull.
+    /// Fewer than four points, all coplanar or collinear: no solid hull exists.
     #[error("no convex hull: the points are degenerate ({0})")]
     Degenerate(String),
+    /// The hull failed its check (a Qhull failure, or a result that is not the hull).
+    #[error("convex hull failed its check: {0}")]
+    Invalid(String),
 }
 
-struct Face {
-    v: [u32; 3],
-    n: [f64; 3],
-    d: f64,
-}
+/// Relative tolerance (of the points' bounding-box diagonal) within which a point counts as on
+/// a face plane, and below which a point set counts as flat.
+pub const HULL_TOLERANCE_REL: f64 = 1e-9;
 
-fn make_face(p: &[[f64; 3]], v: [u32; 3]) -> Face {
-    let [a, b, c] = v.map(|i| p[i as usize]);
-    let n = cross(sub(b, a), sub(c, a));
-    let l = norm(n);
-    let n = if l > 0.0 { n.map(|x| x / l) } else { n };
-    Face { v, n, d: dot(n, a) }
-}
-
-/// Above this many points, points strictly inside a coarse hull of extreme points are
-/// discarded first (the Akl-Toussaint heuristic), since the incremental step costs O(faces)
-/// per point.
-const PREFILTER_ABOVE: usize = 4000;
-
-/// Convex hull of `points` as an outward-wound triangle mesh whose vertices are exactly (bit
-/// for bit) a subset of `points`. Coplanar points on a facet are left out where possible.
+/// Convex hull of `points` as a closed, outward-wound triangle mesh whose vertices are exactly
+/// (bit for bit) a subset of `points`. Points on a facet but not at its corners are left out.
 pub fn convex_hull(points: &[[f64; 3]]) -> Result<TriMesh, HullError> {
-    if points.len() <= PREFILTER_ABOVE {
-        return incremental_hull(points);
-    }
-    // Extreme points along 128 directions spread over the sphere (Fibonacci lattice).
-    let n_dir = 128;
-    let mut extreme: Vec<usize> = (0..n_dir)
-        .map(|k| {
-            let z = 1.0 - (2 * k + 1) as f64 / n_dir as f64;
-            let r = (1.0 - z * z).sqrt();
-            let phi = k as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
-            let d = [r * phi.cos(), r * phi.sin(), z];
-            (0..points.len())
-                .max_by(|&i, &j| {
-                    dot(points[i], d)
-                        .total_cmp(&dot(points[j], d))
-                        .then(j.cmp(&i))
-                })
-                .unwrap_or(0)
-        })
-        .collect();
-    extreme.sort_unstable();
-    extreme.dedup();
-    let coarse_pts: Vec<[f64; 3]> = extreme.iter().map(|&i| points[i]).collect();
-    let Ok(coarse) = incremental_hull(&coarse_pts) else {
-        return incremental_hull(points);
-    };
-    let pl = planes(&coarse);
-    let margin = 1e-9 * coarse.diagonal();
-    let kept: Vec<[f64; 3]> = points
-        .iter()
-        .filter(|p| outside(&pl, **p) > -margin)
-        .chain(coarse_pts.iter())
-        .copied()
-        .collect();
-    incremental_hull(&kept)
+    check_solid(points)?;
+    let hull = qhull_hull(points)?;
+    validate(&hull, points)?;
+    Ok(hull)
 }
 
-fn incremental_hull(points: &[[f64; 3]]) -> Result<TriMesh, HullError> {
+/// Refuses point sets without a solid hull before Qhull sees them, so that Qhull only reports
+/// real failures (it would print a long diagnostic for each flat input).
+fn check_solid(points: &[[f64; 3]]) -> Result<(), HullError> {
     let deg = |m: &str| Err(HullError::Degenerate(m.to_string()));
     if points.len() < 4 {
         return deg("fewer than four points");
@@ -90,20 +56,10 @@ fn incremental_hull(points: &[[f64; 3]]) -> Result<TriMesh, HullError> {
     if points.iter().any(|p| !p.iter().all(|x| x.is_finite())) {
         return deg("non-finite point");
     }
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for i in 0..3 {
-            lo[i] = lo[i].min(p[i]);
-            hi[i] = hi[i].max(p[i]);
-        }
-    }
-    let diag = norm(sub(hi, lo));
-    let eps = 1e-11 * diag;
+    let diag = diagonal(points);
     if diag.is_nan() || diag <= 0.0 {
         return deg("all points coincide");
     }
-    // Initial tetrahedron from extreme points.
     let far = |from: &dyn Fn(&[f64; 3]) -> f64| {
         (0..points.len())
             .max_by(|&i, &j| {
@@ -113,130 +69,121 @@ fn incremental_hull(points: &[[f64; 3]]) -> Result<TriMesh, HullError> {
             })
             .unwrap_or(0)
     };
-    let i0 = far(&|p| -p[0]);
-    let i1 = far(&|p| norm(sub(*p, points[i0])));
-    let (p0, p1) = (points[i0], points[i1]);
+    let p0 = points[far(&|p| -p[0])];
+    let p1 = points[far(&|p| norm(sub(*p, p0)))];
     let axis = sub(p1, p0);
-    let i2 = far(&|p| norm(cross(sub(*p, p0), axis)));
-    let n012 = cross(sub(points[i1], p0), sub(points[i2], p0));
-    if norm(n012) <= eps * norm(axis) {
+    let p2 = points[far(&|p| norm(cross(sub(*p, p0), axis)))];
+    let n = cross(axis, sub(p2, p0));
+    let eps = HULL_TOLERANCE_REL * diag;
+    if norm(n) <= eps * norm(axis) {
         return deg("collinear points");
     }
-    let i3 = far(&|p| dot(sub(*p, p0), n012).abs());
-    let vol = dot(sub(points[i3], p0), n012);
-    if vol.abs() <= eps * norm(n012) {
+    let p3 = points[far(&|p| dot(sub(*p, p0), n).abs())];
+    if dot(sub(p3, p0), n).abs() <= eps * norm(n) {
         return deg("coplanar points");
     }
-    let (i0, i1, i2, i3) = (i0 as u32, i1 as u32, i2 as u32, i3 as u32);
-    let mut faces: Vec<Option<Face>> = Vec::new();
-    let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
-    let tets = if vol < 0.0 {
-        [[i0, i1, i2], [i0, i3, i1], [i1, i3, i2], [i2, i3, i0]]
-    } else {
-        [[i0, i2, i1], [i0, i1, i3], [i1, i2, i3], [i2, i0, i3]]
-    };
-    let add =
-        |faces: &mut Vec<Option<Face>>, edges: &mut HashMap<(u32, u32), usize>, v: [u32; 3]| {
-            let f = faces.len();
-            for e in 0..3 {
-                edges.insert((v[e], v[(e + 1) % 3]), f);
-            }
-            faces.push(Some(make_face(points, v)));
-        };
-    for t in tets {
-        add(&mut faces, &mut edges, t);
-    }
-    let mut visible = Vec::new();
-    let mut stack = Vec::new();
-    let mut mark: Vec<u32> = Vec::new();
-    for (pi, p) in points.iter().enumerate() {
-        let pi = pi as u32;
-        // Most visible face.
-        let mut best = (usize::MAX, eps);
-        for (f, face) in faces.iter().enumerate() {
-            if let Some(face) = face {
-                let h = dot(face.n, *p) - face.d;
-                if h > best.1 {
-                    best = (f, h);
-                }
-            }
-        }
-        if best.0 == usize::MAX {
-            continue;
-        }
-        // Flood the visible region from it.
-        mark.resize(faces.len(), u32::MAX);
-        visible.clear();
-        stack.clear();
-        stack.push(best.0);
-        mark[best.0] = pi;
-        while let Some(f) = stack.pop() {
-            visible.push(f);
-            let v = faces[f].as_ref().map(|x| x.v).unwrap_or_default();
-            for e in 0..3 {
-                let Some(&g) = edges.get(&(v[(e + 1) % 3], v[e])) else {
-                    return deg("open intermediate hull");
-                };
-                if mark[g] == pi {
-                    continue;
-                }
-                if let Some(face) = &faces[g] {
-                    if dot(face.n, *p) - face.d > eps {
-                        mark[g] = pi;
-                        stack.push(g);
-                    }
-                }
-            }
-        }
-        // Horizon: edges of visible faces whose twin is not visible.
-        let mut horizon = Vec::new();
-        for &f in &visible {
-            let v = faces[f].as_ref().map(|x| x.v).unwrap_or_default();
-            for e in 0..3 {
-                let (a, b) = (v[e], v[(e + 1) % 3]);
-                let g = edges[&(b, a)];
-                if mark[g] != pi {
-                    horizon.push((a, b));
-                }
-            }
-        }
-        for &f in &visible {
-            if let Some(face) = faces[f].take() {
-                for e in 0..3 {
-                    let key = (face.v[e], face.v[(e + 1) % 3]);
-                    if edges.get(&key) == Some(&f) {
-                        edges.remove(&key);
-                    }
-                }
-            }
-        }
-        for (a, b) in horizon {
-            add(&mut faces, &mut edges, [a, b, pi]);
+    Ok(())
+}
+
+fn diagonal(points: &[[f64; 3]]) -> f64 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for i in 0..3 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
         }
     }
-    // Closed surface check, then compact to the used vertices (kept in input order).
-    let alive: Vec<[u32; 3]> = faces.iter().flatten().map(|f| f.v).collect();
-    for t in &alive {
-        for e in 0..3 {
-            if !edges.contains_key(&(t[(e + 1) % 3], t[e])) {
-                return deg("inconsistent hull surface");
-            }
-        }
+    norm(sub(hi, lo))
+}
+
+/// Qhull with triangulated output (`Qt`), each triangle wound to agree with its facet's
+/// outward normal, compacted to the vertices used (kept in input order).
+fn qhull_hull(points: &[[f64; 3]]) -> Result<TriMesh, HullError> {
+    let failed = |e: qhull::QhError| HullError::Invalid(format!("Qhull: {:?}", e.kind));
+    // stderr is not captured: capturing makes the qhull crate open a temporary file per call
+    // (and panic when it cannot); `check_solid` keeps Qhull from failing on degenerate input.
+    let qh = qhull::Qh::builder()
+        .capture_stderr(false)
+        .triangulate(true)
+        .build_from_iter(points.iter().map(|p| *p))
+        .map_err(failed)?;
+    let mut triangles = Vec::with_capacity(qh.num_facets());
+    for f in qh.facets() {
+        let bad = |m: &str| HullError::Invalid(format!("Qhull facet {}: {m}", f.id()));
+        let idx: Vec<usize> = f
+            .vertices()
+            .ok_or_else(|| bad("no vertices"))?
+            .iter()
+            .map(|v| v.index(&qh))
+            .collect::<Option<_>>()
+            .ok_or_else(|| bad("a vertex that is not an input point"))?;
+        let normal = f.normal().ok_or_else(|| bad("no normal"))?;
+        let [a, b, c] = <[usize; 3]>::try_from(idx.as_slice())
+            .map_err(|_| bad(&format!("{} vertices, not 3", idx.len())))?;
+        let turn = cross(sub(points[b], points[a]), sub(points[c], points[a]));
+        let outward = dot(turn, [normal[0], normal[1], normal[2]]) >= 0.0;
+        let t = if outward { [a, b, c] } else { [a, c, b] };
+        triangles.push(t.map(|i| i as u32));
     }
-    let mut used: Vec<u32> = alive.iter().flatten().copied().collect();
+    let mut used: Vec<u32> = triangles.iter().flatten().copied().collect();
     used.sort_unstable();
     used.dedup();
-    let mut local = HashMap::with_capacity(used.len());
-    let mut mesh = TriMesh::default();
-    for &i in &used {
-        local.insert(i, mesh.vertices.len() as u32);
-        mesh.vertices.push(points[i as usize]);
+    let local: HashMap<u32, u32> = used
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| (i, k as u32))
+        .collect();
+    Ok(TriMesh::new(
+        used.iter().map(|&i| points[i as usize]).collect(),
+        triangles.iter().map(|t| t.map(|i| local[&i])).collect(),
+    ))
+}
+
+/// Checks that `hull` is the convex hull's boundary for `points`: closed (every directed edge
+/// has exactly one twin), outward-wound (positive volume, no face plane with `hull` vertices
+/// beyond it) and containing every point of `points` within [`HULL_TOLERANCE_REL`] of the
+/// diagonal of `points`.
+pub fn validate(hull: &TriMesh, points: &[[f64; 3]]) -> Result<(), HullError> {
+    let bad = |m: String| Err(HullError::Invalid(m));
+    if hull.triangles.len() < 4 {
+        return bad(format!("{} triangles", hull.triangles.len()));
     }
-    mesh.triangles = alive.iter().map(|t| t.map(|i| local[&i])).collect();
-    if mesh.signed_volume().is_nan() || mesh.signed_volume() <= 0.0 {
-        return deg("zero volume");
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * hull.triangles.len());
+    for t in &hull.triangles {
+        for e in 0..3 {
+            *edges.entry((t[e], t[(e + 1) % 3])).or_default() += 1;
+        }
     }
-    Ok(mesh)
+    if let Some((&(a, b), n)) = edges
+        .iter()
+        .find(|(&(a, b), &n)| n != 1 || edges.get(&(b, a)) != Some(&1))
+    {
+        return bad(format!(
+            "not a closed, consistently wound surface (edge {a}-{b} used {n} times, its twin {} times)",
+            edges.get(&(b, a)).copied().unwrap_or(0)
+        ));
+    }
+    let volume = hull.signed_volume();
+    if !(volume.is_finite() && volume > 0.0) {
+        return bad(format!("volume {volume} is not positive (inside-out)"));
+    }
+    let tol = HULL_TOLERANCE_REL * diagonal(points).max(hull.diagonal());
+    let pl = planes(hull);
+    for (k, p) in points.iter().chain(&hull.vertices).enumerate() {
+        let h = outside(&pl, *p);
+        if h > tol {
+            let what = if k < points.len() {
+                format!("input point {k}")
+            } else {
+                format!("hull vertex {}", k - points.len())
+            };
+            return bad(format!(
+                "{what} lies {h:.3e} outside a face plane (tolerance {tol:.3e}): not convex"
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Outward unit normal and offset of each face of a convex mesh: points x inside satisfy
@@ -267,6 +214,14 @@ fn outside(planes: &[([f64; 3], f64)], p: [f64; 3]) -> f64 {
         .iter()
         .map(|(n, d)| dot(*n, p) - d)
         .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// For each of `points`, how far it lies beyond the farthest face plane of the convex mesh
+/// `hull` (<= 0 inside): a lower bound of its Euclidean distance outside, cheaper than
+/// [`max_outside`]'s.
+pub fn plane_excess(hull: &TriMesh, points: &[[f64; 3]]) -> Vec<f64> {
+    let pl = planes(hull);
+    points.iter().map(|&p| outside(&pl, p)).collect()
 }
 
 /// Closest point to `p` on triangle `abc` (Ericson, Real-Time Collision Detection, 5.1.5:
@@ -422,23 +377,6 @@ mod tests {
         assert!((h.signed_volume() - 1.0).abs() < 1e-12);
         assert_eq!(h.vertices.len(), 8);
         assert!(h.vertices.iter().all(|v| pts[..8].contains(v)));
-    }
-
-    #[test]
-    fn prefiltered_hull_of_many_points_equals_the_plain_hull() {
-        let mut rng = ballast_core::Rng::from_seed(4);
-        let pts: Vec<[f64; 3]> = (0..9000)
-            .map(|_| {
-                let d = rng.unit_vector();
-                let r = rng.uniform().cbrt();
-                [2.0 * d[0] * r, d[1] * r, 0.5 * d[2] * r]
-            })
-            .collect();
-        let fast = convex_hull(&pts).unwrap();
-        let plain = incremental_hull(&pts).unwrap();
-        assert_eq!(fast.triangles.len(), plain.triangles.len());
-        assert!((fast.signed_volume() - plain.signed_volume()).abs() < 1e-12);
-        assert!(max_outside(&fast, &pts) <= 1e-12);
     }
 
     #[test]

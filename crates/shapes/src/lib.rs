@@ -47,6 +47,15 @@ pub enum ShapeError {
     /// Procedural generation failed.
     #[error("shape generation failed: {0}")]
     Generation(String),
+    /// A shape's hull or morphology failed (names the shape: the imported file's stem, or the
+    /// procedural rock).
+    #[error("shape '{name}': {reason}")]
+    Invalid {
+        /// The shape's name.
+        name: String,
+        /// What failed.
+        reason: String,
+    },
     /// A library folder or its `library.json` is unusable.
     #[error("{path}: {msg}")]
     Library {

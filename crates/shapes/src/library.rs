@@ -276,7 +276,8 @@ pub fn load(dir: &Path) -> Result<(Library, Vec<Option<Source>>), ShapeError> {
         let hull_path: PathBuf = dir.join(&e.hull);
         let mesh = ballast_mesh::load(&mesh_path, Unit::M)?;
         let hull = ballast_mesh::load(&hull_path, Unit::M)?;
-        let morphology = Morphology::of(&mesh)?;
+        let morphology = Morphology::of(&mesh)
+            .map_err(|err| bad(&mesh_path, format!("shape '{}': {err}", e.name)))?;
         if (morphology.volume - e.morphology.volume).abs() > 1e-9 * morphology.volume {
             return Err(bad(
                 &path,

@@ -30,6 +30,14 @@ pub enum MorphologyError {
     /// The convex hull failed.
     #[error(transparent)]
     Hull(#[from] HullError),
+    /// The hull given encloses less than the mesh: it is not the mesh's convex hull.
+    #[error("the convex hull ({hull}) encloses less than the mesh itself ({mesh}): not its hull")]
+    HullSmallerThanMesh {
+        /// Hull volume.
+        hull: f64,
+        /// Mesh volume.
+        mesh: f64,
+    },
 }
 
 /// An orthonormal frame, and the mesh's extents along its axes.
@@ -56,6 +64,13 @@ impl Morphology {
         }
         let area = mesh.area();
         let hull_volume = hull.signed_volume();
+        // A closed mesh lies inside its convex hull; only rounding may make it larger.
+        if !(hull_volume >= volume * (1.0 - 1e-9)) {
+            return Err(MorphologyError::HullSmallerThanMesh {
+                hull: hull_volume,
+                mesh: volume,
+            });
+        }
         let fb = feret_box(hull);
         let mut e = fb.extents;
         e.sort_by(|x, y| x.total_cmp(y));

@@ -59,9 +59,13 @@ pub(crate) fn finish(
     }
     let d_eq = 2.0 * (3.0 * v / (4.0 * std::f64::consts::PI)).cbrt();
     mesh.scale(1.0 / d_eq);
-    let full = convex_hull(&mesh.vertices)?;
-    let (hull, _) = collision_hull(&full, max_hull_faces, HULL_TOLERANCE)?;
-    let morphology = Morphology::with_hull(&mesh, &full)?;
+    let named = |e: &dyn std::fmt::Display| ShapeError::Invalid {
+        name: name.clone(),
+        reason: e.to_string(),
+    };
+    let full = convex_hull(&mesh.vertices).map_err(|e| named(&e))?;
+    let (hull, _) = collision_hull(&full, max_hull_faces, HULL_TOLERANCE).map_err(|e| named(&e))?;
+    let morphology = Morphology::with_hull(&mesh, &full).map_err(|e| named(&e))?;
     Ok(Shape {
         id,
         name,
