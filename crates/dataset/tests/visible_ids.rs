@@ -23,6 +23,8 @@ struct ZBuffer {
     height: usize,
     depth: Vec<f64>,
     id: Vec<u32>,
+    /// Distance (pixels) from the pixel centre to the nearest edge of the triangle seen there.
+    edge: Vec<f64>,
 }
 
 impl ZBuffer {
@@ -33,6 +35,7 @@ impl ZBuffer {
             height: cam.height as usize,
             depth: vec![f64::INFINITY; n],
             id: vec![0; n],
+            edge: vec![f64::INFINITY; n],
         }
     }
 
@@ -92,6 +95,10 @@ impl ZBuffer {
                 if z < self.depth[k] {
                     self.depth[k] = z;
                     self.id[k] = id;
+                    let len = |a: (f64, f64, f64), b: (f64, f64, f64)| (b.0 - a.0).hypot(b.1 - a.1);
+                    self.edge[k] = (l0 * area.abs() / len(p[1], p[2]))
+                        .min(l1 * area.abs() / len(p[2], p[0]))
+                        .min(l2 * area.abs() / len(p[0], p[1]));
                 }
             }
         }
@@ -189,10 +196,19 @@ fn check(fi: &str) {
     // two methods may pick either, so there only the count of such pixels is bounded.
     let same = |k: &usize| pass.instance[*k] == zb.id[*k] && zb.depth[*k].is_finite();
     let depth_error = |k: usize| (pass.depth[k] as f64 - zb.depth[k]).abs();
+    // A camera ray is f32: at 0.6 m its origin and direction are good to ~1e-7 m, so where the
+    // pixel centre lies within that of the edge of the triangle it sees, the traced ray may
+    // pass on the other side of the edge. On a silhouette ridge of a non-convex rock it then
+    // hits the same rock centimetres deeper. Those pixels (within 1e-3 px, i.e. ~2 um, of an
+    // edge) are counted instead of held to the depth bound; every other pixel must match.
+    let on_edge = |k: &usize| zb.edge[*k] < 1e-3;
     let worst_depth = (0..n)
-        .filter(|k| same(k) && zb.id[*k] != 0)
+        .filter(|k| same(k) && zb.id[*k] != 0 && !on_edge(k))
         .map(depth_error)
         .fold(0.0, f64::max);
+    let grazing = (0..n)
+        .filter(|k| same(k) && zb.id[*k] != 0 && on_edge(k) && depth_error(*k) > 2e-5)
+        .count();
     let fines_edges = (0..n)
         .filter(|k| same(k) && zb.id[*k] == 0 && depth_error(*k) > 2e-5)
         .count();
@@ -204,7 +220,8 @@ fn check(fi: &str) {
     eprintln!(
         "{fi}: {} particles, {} visible to the rasteriser, {} in the pass; {differ} of {n} \
          pixels differ; worst area difference {worst_area} px; worst particle depth difference \
-         {worst_depth:.2e} m; {fines_edges} id-0 pixels on another id-0 surface",
+         {worst_depth:.2e} m; {grazing} pixels grazing an edge deeper; {fines_edges} id-0 \
+         pixels on another id-0 surface",
         plan.scene.pile.particles.len(),
         raster.len(),
         traced.len()
@@ -239,6 +256,10 @@ fn check(fi: &str) {
     );
     assert!(worst_area <= 2, "{fi}: a mask differs by {worst_area} px");
     assert!(worst_depth < 2e-5, "{fi}: depth differs by {worst_depth} m");
+    assert!(
+        grazing * 10_000 <= n,
+        "{fi}: {grazing} pixels on a triangle edge see a deeper surface"
+    );
     assert!(
         fines_edges * 2000 <= n,
         "{fi}: {fines_edges} id-0 pixels see another surface"
