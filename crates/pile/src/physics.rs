@@ -150,8 +150,11 @@ pub(crate) fn simulate(
     // through a triangle mesh even where it is flat (a probe: 6 mm hulls fell, 60 mm ones and
     // 3 mm balls held), so the simulation runs in a world magnified by `k` with gravity
     // magnified by `k` as well: positions then scale by exactly `k` at every time, and the
-    // motion is the same up to the solver's scale-dependent tolerances.
-    let k = (0.05 / s.length_unit).max(1.0);
+    // motion is the same up to the solver's scale-dependent tolerances. The median stone is
+    // magnified to 0.5 m (it was 5 cm): parry's f32 penetration query (EPA) between two ~1 cm
+    // hulls of the dense pile reported them 2 mm apart while they overlapped by 1.5 mm, so the
+    // solver never separated them; at the larger scale the same piles end at 0.2-0.3 mm.
+    let k = (0.5 / s.length_unit).max(1.0);
     let kf = k as f32;
     let mut world = PhysicsWorld::default();
     let ip = &mut world.integration_parameters;
@@ -159,12 +162,14 @@ pub(crate) fn simulate(
     ip.length_unit = (s.length_unit * k) as f32;
     ip.num_solver_iterations = s.solver_iterations;
     // Tuned on dense piles (1,400 stones, render-mesh penetration measured): stiffer contacts
-    // than the default 30 Hz (a heavy pile squeezes soft contacts by millimetres), a wider
+    // than the default 30 Hz (a heavy pile squeezes soft contacts by millimetres; 200 / 400 Hz
+    // rather than 100 / 200 since the Qhull-built library, whose dense pile left one small
+    // stone 5 mm deep before relaxation at the softer setting), a wider
     // speculative margin (0.3 length units: falling stones no longer meet their neighbours
     // already deep inside them), and a faster allowed correction so the final relaxation
     // separates what still overlaps.
-    ip.contact_softness.natural_frequency = 100.0;
-    ip.static_contact_softness.natural_frequency = 200.0;
+    ip.contact_softness.natural_frequency = 200.0;
+    ip.static_contact_softness.natural_frequency = 400.0;
     ip.normalized_prediction_distance = 0.3;
     ip.normalized_max_corrective_velocity = 20.0;
     let gk = G * k;
