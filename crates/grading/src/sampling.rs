@@ -219,10 +219,20 @@ fn fill(
                 continue;
             }
             let rest = target - acc;
+            // The rest goes to the shape that is lightest at a given sieve size (least V / b^3),
+            // so that a small remainder still makes a particle within the interval: with the
+            // drawn shape only, an interval whose whole share is less than one particle (the top
+            // one of a 400-stone pile) could stay empty, 3 points off the PSD.
+            let shape = (0..shapes.len())
+                .min_by(|&i, &j| {
+                    let r = |k: usize| shapes[k].volume / shapes[k].b.powi(3);
+                    r(i).total_cmp(&r(j)).then(i.cmp(&j))
+                })
+                .unwrap_or(shape);
             let s = shapes[shape];
             let d_rest = s.b * (rest / (rho * s.volume)).cbrt();
             if d_rest >= lo {
-                out.push(particle(shape, d_rest));
+                out.push(particle(shape, d_rest.min(hi)));
             } else if out.len() > start {
                 // Too little left for one more particle: grow the interval's particles a
                 // little instead, never past the interval.
