@@ -2,6 +2,7 @@
 //! (dataset seed, scene, stage, item), and the small plotting helpers every stage uses for
 //! its PNG/SVG figures.
 
+pub mod alloc_probe;
 pub mod plot;
 pub mod rng;
 pub mod units;

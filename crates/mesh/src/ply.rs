@@ -28,6 +28,7 @@ fn scalar(p: &Property) -> Option<f64> {
 /// Parses a PLY file with `vertex` (x, y, z) and `face` (`vertex_indices` or `vertex_index`)
 /// elements.
 pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
+    check_counts(bytes)?;
     let parser = ply_rs_bw::parser::Parser::<DefaultElement>::new();
     let ply = parser
         .read_ply(&mut Cursor::new(bytes))
@@ -59,6 +60,70 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
         }
     }
     Ok(mesh)
+}
+
+/// Bytes of one PLY scalar type, `None` for a name PLY does not define.
+fn scalar_bytes(name: &str) -> Option<u64> {
+    Some(match name {
+        "char" | "uchar" | "int8" | "uint8" => 1,
+        "short" | "ushort" | "int16" | "uint16" => 2,
+        "int" | "uint" | "float" | "int32" | "uint32" | "float32" => 4,
+        "double" | "float64" => 8,
+        _ => return None,
+    })
+}
+
+/// Refuses a header whose element counts the rest of the file cannot hold, before the parser
+/// reserves or loops over them: in a binary file every element takes at least the bytes of its
+/// scalar properties and list counts, in an ascii file at least one line of two bytes. A header
+/// this does not understand is left for the parser to report.
+fn check_counts(bytes: &[u8]) -> Result<(), String> {
+    const END: &[u8] = b"end_header";
+    let Some(at) = bytes.windows(END.len()).position(|w| w == END) else {
+        return Ok(());
+    };
+    let body = bytes.len().saturating_sub(at + END.len()) as u64;
+    let Ok(header) = std::str::from_utf8(&bytes[..at]) else {
+        return Ok(());
+    };
+    let mut binary = false;
+    // (element name, count, least bytes per element in binary)
+    let mut elements: Vec<(&str, u64, u64)> = Vec::new();
+    for line in header.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["format", f, ..] => binary = f.starts_with("binary"),
+            ["element", name, count] => match count.parse::<u64>() {
+                Ok(n) => elements.push((name, n, 0)),
+                Err(_) => return Ok(()),
+            },
+            ["property", "list", count_type, _, _] => {
+                match (scalar_bytes(count_type), elements.last_mut()) {
+                    (Some(b), Some(e)) => e.2 += b,
+                    _ => return Ok(()),
+                }
+            }
+            ["property", t, _] => match (scalar_bytes(t), elements.last_mut()) {
+                (Some(b), Some(e)) => e.2 += b,
+                _ => return Ok(()),
+            },
+            _ => {}
+        }
+    }
+    let mut need: u64 = 0;
+    for &(name, count, size) in &elements {
+        let each = if binary { size } else { 2 };
+        need = need.saturating_add(count.saturating_mul(each));
+        if need > body {
+            return Err(format!(
+                "the header claims {count} '{name}' elements, but the {body} bytes after \
+                 end_header cannot hold them ({} {} each at least)",
+                each,
+                if binary { "bytes" } else { "bytes (one line)" }
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn build(mesh: &TriMesh, encoding: Encoding) -> Ply<DefaultElement> {
