@@ -26,6 +26,8 @@
 //! Where pycocotools would crash on input (a gt without `area`), we compute the value (mask
 //! pixel count, or box w*h for `bbox`).
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::collections::{BTreeSet, HashMap};
 
 use crate::rle::{bbox_iou, rle_iou, Rle};
@@ -373,10 +375,11 @@ pub fn evaluate(
                             .map(|gg| match p.iou_type {
                                 IouType::Bbox => bbox_iou(&dd.bbox, &gg.bbox, gg.crowd),
                                 IouType::Segm => {
-                                    let (dr, gr) = (
-                                        dd.rle.as_ref().expect("segm"),
-                                        gg.rle.as_ref().expect("segm"),
-                                    );
+                                    // Every mask was decoded above for segm evaluation.
+                                    let (Some(dr), Some(gr)) = (dd.rle.as_ref(), gg.rle.as_ref())
+                                    else {
+                                        return -1.0;
+                                    };
                                     // pycocotools first compares the masks' boxes and skips
                                     // pairs whose boxes do not overlap (IoU 0 either way).
                                     if bbox_iou(&dr.bbox(), &gr.bbox(), gg.crowd) <= 0.0 {

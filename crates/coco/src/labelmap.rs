@@ -5,9 +5,12 @@
 //! grey TIFF (unsigned integer samples), and 8-bit RGB / RGBA PNG or TIFF, where the id is
 //! R + 256 G + 65536 B (alpha ignored; 32 bits per pixel for RGBA).
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use image::ImageDecoder as _;
 use serde_json::{Map, Value};
 
 use crate::paths::relative_file_name;
@@ -32,7 +35,18 @@ pub fn read_label_map(path: &Path) -> Result<LabelMap, CocoError> {
         path: path.display().to_string(),
         msg,
     };
-    match image::open(path) {
+    let file_len = std::fs::metadata(path)
+        .map_err(|e| CocoError::io(path, e))?
+        .len();
+    let decoded = image::ImageReader::open(path)
+        .map_err(|e| CocoError::io(path, e))
+        .and_then(|r| r.into_decoder().map_err(|e| err(e.to_string())))
+        .and_then(|d| {
+            let (w, h) = d.dimensions();
+            check_claim(w, h, file_len).map_err(err)?;
+            image::DynamicImage::from_decoder(d).map_err(|e| err(e.to_string()))
+        });
+    match decoded {
         Ok(img) => {
             let (w, h) = (img.width(), img.height());
             use image::DynamicImage as D;
@@ -66,6 +80,31 @@ pub fn read_label_map(path: &Path) -> Result<LabelMap, CocoError> {
     }
 }
 
+/// Most pixels one byte of a label-map file can stand for: LZW (TIFF) at its best codes
+/// 4096 bytes in 12 bits and deflate (PNG) about 1032 to 1, so no honest file claims more.
+/// Bounding the claimed size by the file size makes a 100-byte file that claims 10^9 pixels
+/// fail before the decoder allocates gigabytes.
+pub const MAX_PIXELS_PER_FILE_BYTE: u64 = 4096;
+
+/// Refuses dimensions the file is too small to hold (see [`MAX_PIXELS_PER_FILE_BYTE`]).
+fn check_claim(w: u32, h: u32, file_len: u64) -> Result<(), String> {
+    let pixels = w as u64 * h as u64;
+    if pixels > u32::MAX as u64 {
+        return Err(format!(
+            "{w} x {h} = {pixels} pixels: COCO run lengths are 32-bit, so at most {} pixels",
+            u32::MAX
+        ));
+    }
+    let most = file_len.saturating_mul(MAX_PIXELS_PER_FILE_BYTE);
+    if pixels > most {
+        return Err(format!(
+            "the header claims {w} x {h} = {pixels} pixels, more than a {file_len}-byte file \
+             can hold (at most {most})"
+        ));
+    }
+    Ok(())
+}
+
 fn rgb_id(r: u8, g: u8, b: u8) -> u32 {
     r as u32 | (g as u32) << 8 | (b as u32) << 16
 }
@@ -80,8 +119,16 @@ fn read_tiff_u32(path: &Path) -> Result<LabelMap, String> {
         return Err(format!("colour type {ct:?}"));
     }
     let (w, h) = dec.dimensions().map_err(|e| e.to_string())?;
+    let file_len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    check_claim(w, h, file_len)?;
     match dec.read_image().map_err(|e| e.to_string())? {
-        tiff::decoder::DecodingResult::U32(ids) => Ok(LabelMap { w, h, ids }),
+        tiff::decoder::DecodingResult::U32(ids) if ids.len() as u64 == w as u64 * h as u64 => {
+            Ok(LabelMap { w, h, ids })
+        }
+        tiff::decoder::DecodingResult::U32(ids) => Err(format!(
+            "{} samples decoded for {w} x {h} pixels (more than one sample per pixel?)",
+            ids.len()
+        )),
         _ => Err("32-bit samples that are not unsigned integers".into()),
     }
 }
@@ -98,15 +145,19 @@ impl LabelMap {
         let (w, h) = (self.w as usize, self.h as usize);
         for x in 0..w {
             for y in 0..h {
-                let v = self.ids[y * w + x];
+                let Some(&v) = self.ids.get(y * w + x) else {
+                    continue;
+                };
                 if v == 0 {
                     continue;
                 }
                 let p = (x * h + y) as u64;
-                let (c, end) = runs.get_mut(&v).expect("known id");
+                let Some((c, end)) = runs.get_mut(&v) else {
+                    continue; // every non-zero id has an entry (collected above)
+                };
                 // counts alternate bg, fg; `end` is the pixel index after the last fg run.
-                if !c.is_empty() && *end == p {
-                    *c.last_mut().expect("fg run") += 1;
+                if let (Some(last), true) = (c.last_mut(), *end == p) {
+                    *last += 1;
                 } else {
                     c.push((p - *end) as u32);
                     c.push(1);

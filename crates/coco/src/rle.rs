@@ -8,6 +8,8 @@
 //! ASCII, where counts from index 3 on are stored as the difference to the count two places
 //! earlier (pycocotools' `i > 2` rule, not `i >= 2`).
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use crate::CocoError;
 
 /// A binary mask of `h` x `w` pixels as column-major run lengths starting with background.
@@ -69,7 +71,8 @@ impl Rle {
         Rle {
             h,
             w,
-            counts: vec![w * h],
+            // Readers refuse masks of more than u32::MAX pixels; saturate rather than wrap.
+            counts: vec![w.saturating_mul(h)],
         }
     }
 
@@ -124,8 +127,8 @@ impl Rle {
                 }
             }
         }
-        // Every byte is in 48..=111, plain ASCII.
-        String::from_utf8(s).expect("ASCII")
+        // Every byte is in 48..=111, plain ASCII, so each is one char.
+        s.into_iter().map(char::from).collect()
     }
 
     /// Parses a compressed counts string (`rleFrString`) for an `h` x `w` mask.
@@ -336,7 +339,9 @@ impl Rle {
             } else {
                 j += 1;
                 if j < a.len() {
-                    *b.last_mut().expect("non-empty") += a[j] as u32;
+                    if let Some(last) = b.last_mut() {
+                        *last += a[j] as u32;
+                    }
                     j += 1;
                 }
             }

@@ -9,6 +9,8 @@
 //! pycocotools uses for boxes. Masks are those polygons rasterised exactly as pycocotools'
 //! `frPyObjects` does; `area` is the mask pixel count and `bbox` the mask's box.
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::collections::BTreeMap;
 use std::path::Path;
 

@@ -36,6 +36,8 @@
 //! meshes = "world"          # or "compact" (library shape + pose)
 //! ```
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::path::Path;
 
 use ballast_grading::GradationSpec;
@@ -288,6 +290,7 @@ impl Config {
     }
 
     /// The resolved config as TOML (written into every dataset).
+    #[allow(clippy::expect_used)] // writes our own plain struct; reads nothing
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("config serialises")
     }

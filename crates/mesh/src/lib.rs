@@ -6,6 +6,7 @@
 //! outward) and refuse what stays open or non-manifold. [`read`] is the same without repair.
 
 #![warn(missing_docs)]
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
 
 pub mod obj;
 pub mod ply;

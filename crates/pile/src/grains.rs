@@ -15,6 +15,8 @@
 //! read); size (u16, micrometres, the sieve size: scale the library mesh by size / b of its
 //! shape); shape id (u16, library index).
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use ballast_shapes::Library;
 use std::io::{self, Read, Write};
 
@@ -135,28 +137,42 @@ impl Grains {
         Ok(())
     }
 
-    /// Reads the `grains.bin` format.
+    /// Reads the `grains.bin` format. The count in the header is not trusted: memory grows
+    /// with the records actually read, and a file that ends early is an error saying how many
+    /// it held.
     pub fn read<R: Read>(mut r: R) -> io::Result<Self> {
         let bad = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
         let mut head = [0u8; 16];
-        r.read_exact(&mut head)?;
-        if &head[0..4] != MAGIC {
+        r.read_exact(&mut head)
+            .map_err(|e| bad(format!("not a grains.bin file (no 16-byte header: {e})")))?;
+        let [m0, m1, m2, m3, v0, v1, v2, v3, n @ ..] = head;
+        if &[m0, m1, m2, m3] != MAGIC {
             return Err(bad("not a grains.bin file (bad magic)".into()));
         }
-        let version = u32::from_le_bytes(head[4..8].try_into().unwrap());
+        let version = u32::from_le_bytes([v0, v1, v2, v3]);
         if version != VERSION {
             return Err(bad(format!(
                 "grains.bin version {version}, expected {VERSION}"
             )));
         }
-        let n = u64::from_le_bytes(head[8..16].try_into().unwrap()) as usize;
-        let mut items = Vec::with_capacity(n.min(1 << 24));
+        let n = u64::from_le_bytes(n);
+        // Preallocate at most 1.5 MB; a larger real file grows the vector as it is read.
+        let mut items = Vec::with_capacity(n.min(1 << 16) as usize);
         let mut rec = [0u8; RECORD_BYTES];
-        for _ in 0..n {
-            r.read_exact(&mut rec)?;
-            let f = |o: usize| u32::from_le_bytes(rec[o..o + 4].try_into().unwrap());
-            let s = |o: usize| i16::from_le_bytes(rec[o..o + 2].try_into().unwrap());
-            let u = |o: usize| u16::from_le_bytes(rec[o..o + 2].try_into().unwrap());
+        for i in 0..n {
+            r.read_exact(&mut rec).map_err(|e| {
+                if e.kind() == io::ErrorKind::UnexpectedEof {
+                    bad(format!(
+                        "the header claims {n} grains, but the file ends after {i} \
+                         ({RECORD_BYTES} bytes each)"
+                    ))
+                } else {
+                    e
+                }
+            })?;
+            let f = |o: usize| u32::from_le_bytes([rec[o], rec[o + 1], rec[o + 2], rec[o + 3]]);
+            let s = |o: usize| i16::from_le_bytes([rec[o], rec[o + 1]]);
+            let u = |o: usize| u16::from_le_bytes([rec[o], rec[o + 1]]);
             items.push(Grain {
                 position: [f(0), f(4), f(8)],
                 rotation: [s(12), s(14), s(16), s(18)],

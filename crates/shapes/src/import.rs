@@ -2,6 +2,8 @@
 //! (closed, manifold, outward), centred on its centroid, scaled to d_eq = 1, and given a
 //! collision hull and its morphology, exactly like a procedural rock.
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::path::{Path, PathBuf};
 
 use ballast_core::Unit;

@@ -12,6 +12,8 @@
 //! (closed, manifold, outward), checks each hull is convex, and recomputes the morphology,
 //! refusing a `library.json` whose volumes disagree with its meshes.
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::path::{Path, PathBuf};
 
 use ballast_core::Unit;
