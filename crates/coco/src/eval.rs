@@ -285,7 +285,7 @@ pub fn evaluate(
                     Some(s) => s
                         .to_rle(w, h)
                         .map_err(|e| bad(dt_name, format!("detection {i}: {e}")))?,
-                    None => Rle::from_polygons(
+                    None => Rle::try_from_polygons(
                         &[vec![
                             b[0],
                             b[1],
@@ -298,7 +298,8 @@ pub fn evaluate(
                         ]],
                         h,
                         w,
-                    ),
+                    )
+                    .map_err(|e| bad(dt_name, format!("detection {i}: bbox {b:?}: {e}")))?,
                 })
             } else {
                 None

@@ -93,8 +93,10 @@ impl Rle {
         out
     }
 
-    /// Checks that the counts sum to `h * w` (what a decoder of untrusted input must verify).
+    /// Checks that the counts sum to `h * w` (what a decoder of untrusted input must verify)
+    /// and that `h * w` fits 32-bit run lengths.
     pub fn validate(&self) -> Result<(), CocoError> {
+        check_pixels(self.h, self.w)?;
         let sum: u64 = self.counts.iter().map(|&c| c as u64).sum();
         let want = self.h as u64 * self.w as u64;
         if sum != want {
@@ -173,6 +175,10 @@ impl Rle {
             }
             counts.push(x as u32);
         }
+        if counts.is_empty() {
+            // An empty string is an empty mask (pycocotools gives it no runs; ours start with one).
+            counts.push(0);
+        }
         let r = Rle { h, w, counts };
         r.validate()?;
         Ok(r)
@@ -198,25 +204,32 @@ impl Rle {
         }
         let (mut xs, mut ys, mut xe, mut ye) = (w, h, 0u64, 0u64);
         let mut cc = 0u64;
-        let mut xp = 0u64;
-        for j in 0..m {
-            cc += self.counts[j] as u64;
-            let t = cc - (j % 2) as u64;
-            let y = t % h;
-            let x = (t - y) / h;
-            if j % 2 == 0 {
-                xp = x;
-            } else if xp < x {
+        let mut any = false;
+        // pycocotools walks the first and last pixel of every foreground run; a zero-length
+        // run (only in non-canonical strings) has neither, and its "last pixel" would be
+        // cc - 1 before its start (an unsigned wrap in C), so it is skipped.
+        for pair in self.counts[..m].chunks_exact(2) {
+            let (bg, fg) = (pair[0] as u64, pair[1] as u64);
+            let start = cc + bg;
+            cc = start + fg;
+            if fg == 0 {
+                continue;
+            }
+            any = true;
+            let (y0, x0) = (start % h, start / h);
+            let end = cc - 1;
+            let (y1, x1) = (end % h, end / h);
+            if x0 < x1 {
                 // The run wraps into the next column: it covers the full height.
                 ys = 0;
                 ye = h - 1;
             }
-            xs = xs.min(x);
-            xe = xe.max(x);
-            ys = ys.min(y);
-            ye = ye.max(y);
+            xs = xs.min(x0).min(x1);
+            xe = xe.max(x0).max(x1);
+            ys = ys.min(y0).min(y1);
+            ye = ye.max(y0).max(y1);
         }
-        if xe < xs {
+        if !any {
             return [0.0; 4];
         }
         [
@@ -349,6 +362,49 @@ impl Rle {
         Rle { h, w, counts: b }
     }
 
+    /// [`Rle::from_polygons`] for untrusted input: refuses non-finite coordinates, masks of
+    /// more pixels than 32-bit run lengths can count, and outlines longer than
+    /// [`MAX_OUTLINE_TURNS`] times around the image (rasterising walks the outline on a 5x grid,
+    /// so a vertex 10^9 pixels away would cost billions of steps and as many bytes).
+    pub fn try_from_polygons(polys: &[Vec<f64>], h: u32, w: u32) -> Result<Rle, CocoError> {
+        check_pixels(h, w)?;
+        let boxes = polys.first().is_some_and(|p| p.len() == 4);
+        let budget = MAX_OUTLINE_TURNS * 2.0 * (h as f64 + w as f64 + 2.0);
+        for (i, p) in polys.iter().enumerate() {
+            if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+                return Err(CocoError::Rle(format!(
+                    "polygon {i} has the coordinate {v}"
+                )));
+            }
+            if boxes && p.len() != 4 {
+                return Err(CocoError::Rle(format!(
+                    "the segmentation starts with a 4-number box, but entry {i} has {} numbers",
+                    p.len()
+                )));
+            }
+            let len = if boxes {
+                2.0 * (p.get(2).map_or(0.0, |v| v.abs()) + p.get(3).map_or(0.0, |v| v.abs()))
+            } else {
+                let k = p.len() / 2;
+                (0..k)
+                    .map(|j| {
+                        let n = (j + 1) % k;
+                        let dx = (p[2 * n] - p[2 * j]).abs();
+                        let dy = (p[2 * n + 1] - p[2 * j + 1]).abs();
+                        dx.max(dy)
+                    })
+                    .sum()
+            };
+            if len > budget {
+                return Err(CocoError::Rle(format!(
+                    "polygon {i}'s outline is {len:.0} px long, more than {MAX_OUTLINE_TURNS} \
+                     times around the {w} x {h} image"
+                )));
+            }
+        }
+        Ok(Rle::from_polygons(polys, h, w))
+    }
+
     /// Several polygons of one object, merged (what pycocotools' `annToRLE` does). As in
     /// pycocotools' `frPyObjects`, a list whose first entry has exactly four numbers is read
     /// as `[x, y, w, h]` boxes.
@@ -356,7 +412,12 @@ impl Rle {
         let parts: Vec<Rle> = if polys.first().is_some_and(|p| p.len() == 4) {
             polys
                 .iter()
-                .map(|b| Rle::from_bbox(&[b[0], b[1], b[2], b[3]], h, w))
+                .map(|b| {
+                    // A shorter entry in a list of boxes is read with zeros (no panic);
+                    // `try_from_polygons` refuses such lists.
+                    let g = |k: usize| b.get(k).copied().unwrap_or(0.0);
+                    Rle::from_bbox(&[g(0), g(1), g(2), g(3)], h, w)
+                })
                 .collect()
         } else {
             polys.iter().map(|p| Rle::from_polygon(p, h, w)).collect()
@@ -372,9 +433,25 @@ impl Rle {
     }
 }
 
+/// How many times around the image a polygon's outline may go (see
+/// [`Rle::try_from_polygons`]); real outlines, however detailed, stay far below.
+pub const MAX_OUTLINE_TURNS: f64 = 64.0;
+
+/// Refuses masks of more pixels than a u32 run length can count (pycocotools' limit too).
+fn check_pixels(h: u32, w: u32) -> Result<(), CocoError> {
+    let n = h as u64 * w as u64;
+    if n > u32::MAX as u64 {
+        return Err(CocoError::Rle(format!(
+            "a {h} x {w} mask has {n} pixels, more than 32-bit run lengths can count"
+        )));
+    }
+    Ok(())
+}
+
 fn merge_two(a: &Rle, b: &Rle, intersect: bool) -> Rle {
     let mut cnts: Vec<u32> = Vec::new();
-    let (mut ca, mut cb) = (a.counts[0], b.counts[0]);
+    let first = |r: &Rle| r.counts.first().copied().unwrap_or(0);
+    let (mut ca, mut cb) = (first(a), first(b));
     let (mut va, mut vb, mut v) = (false, false, false);
     let (mut ia, mut ib) = (1usize, 1usize);
     let mut cc = 0u32;
@@ -419,7 +496,8 @@ pub fn rle_iou(dt: &Rle, gt: &Rle, crowd: bool) -> Option<f64> {
     if dt.h != gt.h || dt.w != gt.w {
         return None;
     }
-    let (mut ca, mut cb) = (dt.counts[0], gt.counts[0]);
+    let first = |r: &Rle| r.counts.first().copied().unwrap_or(0);
+    let (mut ca, mut cb) = (first(dt), first(gt));
     let (mut va, mut vb) = (false, false);
     let (mut ia, mut ib) = (1usize, 1usize);
     let (mut i, mut u) = (0u64, 0u64);

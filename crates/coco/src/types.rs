@@ -138,7 +138,7 @@ impl Segmentation {
     /// The mask on an image of `w` x `h` pixels (polygons are rasterised as pycocotools does).
     pub fn to_rle(&self, w: u32, h: u32) -> Result<Rle, CocoError> {
         match self {
-            Segmentation::Polygons(p) => Ok(Rle::from_polygons(p, h, w)),
+            Segmentation::Polygons(p) => Rle::try_from_polygons(p, h, w),
             Segmentation::Rle(r) => {
                 let [rh, rw] = r.size;
                 let rle = match &r.counts {

@@ -228,7 +228,8 @@ pub fn from_via(
                 }
             };
             cats.entry(cat.clone()).or_insert(0);
-            let rle = Rle::from_polygon(&poly, h, w);
+            let rle = Rle::try_from_polygons(std::slice::from_ref(&poly), h, w)
+                .map_err(|e| at(e.to_string()))?;
             let mut extra = Map::new();
             extra.insert("via_shape".into(), Value::String(shape.to_string()));
             pending.push((

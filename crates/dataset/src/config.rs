@@ -43,6 +43,15 @@ use std::path::Path;
 use ballast_grading::GradationSpec;
 use serde::{Deserialize, Serialize};
 
+/// Most scenes one dataset may plan. Every count below bounds what a config from a stranger
+/// can make `generate` allocate or loop over before any real work (issue 17); each is far
+/// above any real use (the paper's datasets have hundreds of scenes and 400-600 particles).
+pub const MAX_SCENES: u64 = 1_000_000;
+/// Most shapes of a procedural library.
+pub const MAX_LIBRARY_SHAPES: usize = 100_000;
+/// Most coarse particles in one pile.
+pub const MAX_PILE_PARTICLES: usize = 1_000_000;
+
 /// Why a config could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -310,8 +319,27 @@ impl Config {
         if self.scenes_per_gradation == 0 {
             return Err(bad("scenes_per_gradation", 0, "must be at least 1"));
         }
+        let scenes = self.gradations.len() as u64 * self.scenes_per_gradation as u64;
+        if scenes > MAX_SCENES {
+            return Err(bad(
+                "scenes_per_gradation",
+                format!(
+                    "{} ({} gradations)",
+                    self.scenes_per_gradation,
+                    self.gradations.len()
+                ),
+                &format!("at most {MAX_SCENES} scenes in one dataset ({scenes} asked)"),
+            ));
+        }
         if self.library.source == "builtin" && self.library.count == 0 {
             return Err(bad("library.count", 0, "must be at least 1"));
+        }
+        if self.library.source == "builtin" && self.library.count > MAX_LIBRARY_SHAPES {
+            return Err(bad(
+                "library.count",
+                self.library.count,
+                &format!("at most {MAX_LIBRARY_SHAPES} procedural shapes"),
+            ));
         }
         let p = &self.pile;
         if p.count_min == 0 || p.count_min > p.count_max {
@@ -319,6 +347,13 @@ impl Config {
                 "pile.count_min",
                 format!("{} (count_max {})", p.count_min, p.count_max),
                 "need 1 <= count_min <= count_max",
+            ));
+        }
+        if p.count_max > MAX_PILE_PARTICLES {
+            return Err(bad(
+                "pile.count_max",
+                p.count_max,
+                &format!("at most {MAX_PILE_PARTICLES} particles in one pile"),
             ));
         }
         if !(p.depth_layers.is_finite() && p.depth_layers > 0.0) {
