@@ -1,0 +1,71 @@
+//! Dataset-side files that claim far more than they hold fail fast, in little memory, naming
+//! the file and the claim (issue 17): a `grains.bin` header claiming 10^12 grains beside a
+//! real `scene.json`, and a config asking for 4 x 10^9 scenes.
+
+use std::path::Path;
+
+use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_dataset::config::Config;
+
+#[global_allocator]
+static ALLOC: PeakAlloc = PeakAlloc;
+
+const MAX_BYTES: usize = 100 << 20;
+
+fn check<T, E: std::fmt::Display>(what: &str, f: impl FnOnce() -> Result<T, E>, expect: &[&str]) {
+    let (res, cost) = measure(f);
+    let Err(e) = res else {
+        panic!("{what}: accepted");
+    };
+    let msg = e.to_string();
+    for x in expect {
+        assert!(msg.contains(x), "{what}: message does not say '{x}': {msg}");
+    }
+    assert!(cost.time.as_secs_f64() < 1.0, "{what}: took {:?}", cost.time);
+    assert!(cost.peak_bytes < MAX_BYTES, "{what}: peak {} bytes", cost.peak_bytes);
+}
+
+// One test, so the process-wide allocation counters see one reader at a time.
+#[test]
+fn files_claiming_far_more_than_they_hold_fail_fast_and_small() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    std::fs::write(root.join("config.toml"), "seed = 1\n").unwrap();
+    let scene = root.join("scenes/s00000-fi23");
+    std::fs::create_dir_all(&scene).unwrap();
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/small_scene.json");
+    std::fs::copy(fixture, scene.join("scene.json")).unwrap();
+    // The scene reads fine without grains (the built-in library is built here, outside the
+    // measurement: it is the same for every scene).
+    ballast_dataset::saved::load_saved_scene(&scene).unwrap();
+
+    let mut grains = b"BGRN".to_vec();
+    grains.extend_from_slice(&1u32.to_le_bytes());
+    grains.extend_from_slice(&1_000_000_000_000u64.to_le_bytes());
+    grains.extend_from_slice(&[0; 24]);
+    std::fs::write(scene.join("grains.bin"), &grains).unwrap();
+    check(
+        "grains.bin claiming 10^12 grains",
+        || ballast_dataset::saved::load_saved_scene(&scene).map(|_| ()),
+        &["grains.bin", "claims 1000000000000 grains", "ends after 1"],
+    );
+
+    let text = "gradations = [\"fi7\", \"fi23\"]\nscenes_per_gradation = 4000000000\n";
+    check(
+        "config asking for 8e9 scenes",
+        || Config::parse(text, "huge.toml"),
+        &["scenes_per_gradation", "4000000000"],
+    );
+    let text = "[pile]\ncount_min = 1\ncount_max = 1000000000000\n";
+    check(
+        "config asking for 10^12 particles",
+        || Config::parse(text, "huge.toml"),
+        &["pile.count_max", "1000000000000"],
+    );
+    let text = "[library]\ncount = 1000000000000\n";
+    check(
+        "config asking for 10^12 shapes",
+        || Config::parse(text, "huge.toml"),
+        &["library.count", "1000000000000"],
+    );
+}
