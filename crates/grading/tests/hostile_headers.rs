@@ -1,0 +1,61 @@
+//! Gradation files a stranger could hand over fail fast, in little memory, naming the file
+//! (issue 17). TOML has no element counts to lie about, so the hostile cases here are the
+//! ones that cost work: a sieve list far longer than any sieve stack, mismatched list
+//! lengths in a large file, and arrays nested deep enough to exhaust a recursive parser.
+
+use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_grading::spec::from_file;
+
+#[global_allocator]
+static ALLOC: PeakAlloc = PeakAlloc;
+
+const MAX_BYTES: usize = 100 << 20;
+
+fn refuse(dir: &std::path::Path, name: &str, text: &str, expect: &str) {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    let (res, cost) = measure(|| from_file(&path));
+    let msg = res.expect_err(name).to_string();
+    assert!(
+        msg.contains(name),
+        "{name}: message does not name the file: {msg}"
+    );
+    assert!(
+        msg.contains(expect),
+        "{name}: message does not say '{expect}': {msg}"
+    );
+    assert!(
+        cost.time.as_secs_f64() < 1.0,
+        "{name}: took {:?}",
+        cost.time
+    );
+    assert!(
+        cost.peak_bytes < MAX_BYTES,
+        "{name}: peak {} bytes",
+        cost.peak_bytes
+    );
+}
+
+// One test, so the process-wide allocation counters see one reader at a time.
+#[test]
+fn hostile_gradation_files_fail_fast_and_small() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 200_000;
+    let sieves: Vec<String> = (0..n)
+        .map(|i| format!("{}", 100.0 - i as f64 * 1e-4))
+        .collect();
+    let passing: Vec<String> = (0..n - 1).map(|_| "50".to_string()).collect();
+    let text = format!(
+        "sieves_mm = [{}]\npassing = [{}]\n",
+        sieves.join(","),
+        passing.join(",")
+    );
+    refuse(dir.path(), "long_mismatched.toml", &text, "passing");
+
+    let deep = format!(
+        "sieves_mm = {}{}\n",
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
+    refuse(dir.path(), "deep.toml", &deep, "deep.toml");
+}
