@@ -90,6 +90,15 @@ pub fn from_via(
         Some(o) if !o.is_empty() => o,
         _ => meta.keys().cloned().collect(),
     };
+    // VIA lists each image once; a repeated id would convert the image (and rasterise all its
+    // regions) again per repeat, a cost quadratic in the file size.
+    let mut seen = std::collections::HashSet::with_capacity(keys.len());
+    if let Some(dup) = keys.iter().find(|k| !seen.insert(k.as_str())) {
+        return Err(CocoError::invalid(
+            project,
+            format!("image '{dup}' is listed twice in _via_image_id_list"),
+        ));
+    }
     let mut ds = Dataset::default();
     let mut cats: BTreeMap<String, u64> = BTreeMap::new();
     let mut pending: Vec<Pending> = Vec::new();

@@ -216,6 +216,20 @@ fn files_claiming_far_more_than_they_hold_fail_fast_and_small() {
         || from_via(&via_path, &images, d, &ViaOptions::default()),
         &["via_huge_circle.json", "region 0", "outline"],
     );
+
+    // One image listed 100 000 times: each repeat would convert it again (quadratic work).
+    let ids = vec!["\"a.png1\""; 100_000].join(",");
+    let via = format!(
+        r#"{{"_via_img_metadata":{{"a.png1":{{"filename":"a.png","size":1,"regions":[
+        {{"shape_attributes":{{"name":"rect","x":1,"y":1,"width":2,"height":2}},
+          "region_attributes":{{}}}}]}}}},"_via_image_id_list":[{ids}]}}"#
+    );
+    let via_path = write(d, "via_repeated_ids.json", via.as_bytes());
+    check(
+        "VIA image listed 10^5 times",
+        || from_via(&via_path, &images, d, &ViaOptions::default()),
+        &["via_repeated_ids.json", "'a.png1' is listed twice"],
+    );
 }
 
 /// A real 4 x 3 grey PNG.
