@@ -21,8 +21,16 @@ fn check<T, E: std::fmt::Display>(what: &str, f: impl FnOnce() -> Result<T, E>, 
     for x in expect {
         assert!(msg.contains(x), "{what}: message does not say '{x}': {msg}");
     }
-    assert!(cost.time.as_secs_f64() < 1.0, "{what}: took {:?}", cost.time);
-    assert!(cost.peak_bytes < MAX_BYTES, "{what}: peak {} bytes", cost.peak_bytes);
+    assert!(
+        cost.time.as_secs_f64() < 1.0,
+        "{what}: took {:?}",
+        cost.time
+    );
+    assert!(
+        cost.peak_bytes < MAX_BYTES,
+        "{what}: peak {} bytes",
+        cost.peak_bytes
+    );
 }
 
 // One test, so the process-wide allocation counters see one reader at a time.
