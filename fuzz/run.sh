@@ -50,10 +50,13 @@ run_one() {
   local t="$1"
   mkdir -p "target/fuzz-corpus/$t" "target/fuzz-artifacts/$t" target/fuzz-logs "fuzz/corpus/$t"
   if [ "$merge" = 1 ]; then
-    # Minimise: keep the smallest set of inputs that covers everything either folder reaches.
+    # Minimise: a small set of inputs covering the edges either folder reaches. Set cover on
+    # edges alone (-use_counters=0) keeps ~99.5% of the edges in a tenth of the files that
+    # the default feature-preserving merge keeps, so the committed corpora stay ~2 MB.
     local fresh="target/fuzz-corpus/$t.min"
     rm -rf "$fresh" && mkdir -p "$fresh"
-    nice -n 19 "$bin/$t" -merge=1 -rss_limit_mb=2048 -timeout=10 "$fresh" "fuzz/corpus/$t" \
+    nice -n 19 "$bin/$t" -set_cover_merge=1 -use_counters=0 -rss_limit_mb=2048 -timeout=10 \
+      "$fresh" "fuzz/corpus/$t" \
       "target/fuzz-corpus/$t" >"target/fuzz-logs/$t.merge.log" 2>&1
     rm -rf "fuzz/corpus/$t" && mv "$fresh" "fuzz/corpus/$t"
     echo "fuzz $t: corpus minimised to $(ls "fuzz/corpus/$t" | wc -l) inputs"
