@@ -9,6 +9,8 @@
 //! pycocotools uses for boxes. Masks are those polygons rasterised exactly as pycocotools'
 //! `frPyObjects` does; `area` is the mask pixel count and `bbox` the mask's box.
 
+#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -88,6 +90,15 @@ pub fn from_via(
         Some(o) if !o.is_empty() => o,
         _ => meta.keys().cloned().collect(),
     };
+    // VIA lists each image once; a repeated id would convert the image (and rasterise all its
+    // regions) again per repeat, a cost quadratic in the file size.
+    let mut seen = std::collections::HashSet::with_capacity(keys.len());
+    if let Some(dup) = keys.iter().find(|k| !seen.insert(k.as_str())) {
+        return Err(CocoError::invalid(
+            project,
+            format!("image '{dup}' is listed twice in _via_image_id_list"),
+        ));
+    }
     let mut ds = Dataset::default();
     let mut cats: BTreeMap<String, u64> = BTreeMap::new();
     let mut pending: Vec<Pending> = Vec::new();
@@ -226,7 +237,8 @@ pub fn from_via(
                 }
             };
             cats.entry(cat.clone()).or_insert(0);
-            let rle = Rle::from_polygon(&poly, h, w);
+            let rle = Rle::try_from_polygons(std::slice::from_ref(&poly), h, w)
+                .map_err(|e| at(e.to_string()))?;
             let mut extra = Map::new();
             extra.insert("via_shape".into(), Value::String(shape.to_string()));
             pending.push((
