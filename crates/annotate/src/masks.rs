@@ -236,6 +236,52 @@ impl MaskFilter {
     }
 }
 
+/// Which reference a mask's pixels are measured against (docs/paper-fidelity.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelRule {
+    /// The `dense` and `sparse` layouts: visible pixels over the particle's unoccluded
+    /// silhouette, so rock-on-rock occlusion counts, plus the largest-piece rule.
+    Silhouette,
+    /// The `paper` layout, as the published code filtered labels: pixels with the fines over
+    /// the particle's pixels in an id pass without the fines surface and grains. Other
+    /// particles hide it in both passes, so only burial by fines drops a label.
+    FinesBurial,
+}
+
+impl MaskFilter {
+    /// [`LabelRule::FinesBurial`]: `None` if the mask is kept, else why not. `without_fines`
+    /// is the particle's pixel count in the id pass without the fines; the ratio must reach
+    /// `min_visible_fraction`.
+    pub fn judge_burial(&self, m: &InstanceMask, without_fines: u64) -> Option<DropReason> {
+        if m.pixels < self.min_pixels {
+            return Some(DropReason::TooSmall);
+        }
+        if unburied_fraction(m.pixels, without_fines) < self.min_visible_fraction {
+            return Some(DropReason::MostlyHidden);
+        }
+        None
+    }
+}
+
+/// Pixels with the fines over pixels without them. Not capped: grains and the fines surface
+/// only take pixels away, so above 1 only by a pixel's centre ray landing differently.
+pub fn unburied_fraction(with_fines: u64, without_fines: u64) -> f64 {
+    if without_fines == 0 {
+        return if with_fines > 0 { 1.0 } else { 0.0 };
+    }
+    with_fines as f64 / without_fines as f64
+}
+
+/// Pixel count of every non-zero id in an id pass.
+pub fn id_pixel_counts(ids: &[u32]) -> std::collections::BTreeMap<u32, u64> {
+    let mut out = std::collections::BTreeMap::new();
+    for &id in ids.iter().filter(|&&id| id != 0) {
+        *out.entry(id).or_insert(0) += 1;
+    }
+    out
+}
+
 /// Visible pixels over unoccluded pixels, capped at 1 (a silhouette sampled at pixel centres
 /// can miss a sliver the id pass caught).
 pub fn visible_fraction(visible: u64, silhouette: u64) -> f64 {
@@ -249,6 +295,45 @@ pub fn visible_fraction(visible: u64, silhouette: u64) -> f64 {
 mod tests {
     use super::*;
     use ballast_core::Rng;
+
+    #[test]
+    fn burial_rule_keeps_rock_occluded_particles_and_drops_buried_ones() {
+        // Particle 1: 40 px without fines, 10 with (25%): kept at 0.2. Particle 2: 40 px
+        // without fines, 7 with (17.5%): dropped as hidden. Particle 3: 5 px both ways (a
+        // rock hides most of it, no fines): kept by the ratio, dropped only by size.
+        let mut without = vec![0u32; 100];
+        let mut with = vec![0u32; 100];
+        for (i, v) in without.iter_mut().enumerate() {
+            *v = match i {
+                0..40 => 1,
+                40..80 => 2,
+                80..85 => 3,
+                _ => 0,
+            };
+        }
+        with[..10].fill(1);
+        with[40..47].fill(2);
+        with[80..85].fill(3);
+        let reference = id_pixel_counts(&without);
+        assert_eq!(reference.get(&1), Some(&40));
+        let masks = instance_masks(&with, 10, 10).unwrap();
+        let f = MaskFilter {
+            min_pixels: 1,
+            min_visible_fraction: 0.2,
+            min_largest_piece_share: 0.8,
+        };
+        let verdict: Vec<_> = masks
+            .iter()
+            .map(|m| (m.id, f.judge_burial(m, reference[&m.id])))
+            .collect();
+        assert_eq!(
+            verdict,
+            [(1, None), (2, Some(DropReason::MostlyHidden)), (3, None)]
+        );
+        let f = MaskFilter { min_pixels: 6, ..f };
+        let m3 = masks.iter().find(|m| m.id == 3).unwrap();
+        assert_eq!(f.judge_burial(m3, 5), Some(DropReason::TooSmall));
+    }
 
     #[test]
     fn masks_equal_the_reference_encoding_of_each_id() {

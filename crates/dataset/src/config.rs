@@ -13,8 +13,8 @@
 //! seed = 2024               # builtin only
 //!
 //! [pile]
-//! layout = "dense"          # or "paper" (1 m x 1 m, count_min..count_max particles)
-//! count_min = 400
+//! layout = "dense"          # "paper" (the published runner) or "sparse" (the text's 1 m x 1 m)
+//! count_min = 400           # paper / sparse: coarse count range (default: by layout)
 //! count_max = 600
 //! depth_layers = 2.0        # dense: target depth in median coarse sizes
 //! density_kg_m3 = 2650.0
@@ -126,14 +126,28 @@ impl Default for LibraryConfig {
     }
 }
 
-/// Container layout.
+/// Container layout (docs/paper-fidelity.md: which to pick for what).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LayoutName {
     /// 0.5 m x 0.5 m, count from a target depth (stones touching stones).
     Dense,
-    /// 1 m x 1 m, count_min..count_max particles (the paper's sparse layer).
+    /// The published runner behind Table 2: 0.5 m x 0.5 m, 600-450 coarse and 100-400 small
+    /// particles by FI, a base terrain at high FI, a 0.7 m camera, labels by burial in fines.
     Paper,
+    /// The paper's text: 1 m x 1 m, 400-600 particles in a sparse layer.
+    Sparse,
+}
+
+impl LayoutName {
+    /// The pile crate's layout.
+    pub fn pile_layout(self) -> ballast_pile::Layout {
+        match self {
+            LayoutName::Dense => ballast_pile::Layout::Dense,
+            LayoutName::Paper => ballast_pile::Layout::Paper,
+            LayoutName::Sparse => ballast_pile::Layout::Sparse,
+        }
+    }
 }
 
 /// Physics pile and fines settings.
@@ -142,10 +156,11 @@ pub enum LayoutName {
 pub struct PileSection {
     /// Layout.
     pub layout: LayoutName,
-    /// Paper layout: fewest coarse particles.
-    pub count_min: usize,
-    /// Paper layout: most coarse particles.
-    pub count_max: usize,
+    /// Paper and sparse layouts: fewest coarse particles (default: the runner's count for the
+    /// FI in `paper`, 400 in `sparse`).
+    pub count_min: Option<usize>,
+    /// Paper and sparse layouts: most coarse particles (default as `count_min`, 600 sparse).
+    pub count_max: Option<usize>,
     /// Dense layout: target depth in median coarse sizes.
     pub depth_layers: f64,
     /// Rock density, kg/m^3.
@@ -166,8 +181,8 @@ impl Default for PileSection {
     fn default() -> Self {
         PileSection {
             layout: LayoutName::Dense,
-            count_min: 400,
-            count_max: 600,
+            count_min: None,
+            count_max: None,
             depth_layers: 2.0,
             density_kg_m3: 2650.0,
             friction: None,
@@ -311,10 +326,11 @@ impl Config {
             return Err(bad("library.count", 0, "must be at least 1"));
         }
         let p = &self.pile;
-        if p.count_min == 0 || p.count_min > p.count_max {
+        let (lo, hi) = (p.count_min.unwrap_or(1), p.count_max.unwrap_or(usize::MAX));
+        if lo == 0 || lo > hi {
             return Err(bad(
                 "pile.count_min",
-                format!("{} (count_max {})", p.count_min, p.count_max),
+                format!("{lo} (count_max {hi})"),
                 "need 1 <= count_min <= count_max",
             ));
         }

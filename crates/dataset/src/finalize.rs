@@ -28,7 +28,7 @@ pub struct Table2Row {
     pub instances_2d: usize,
     /// Mean points per fused cloud.
     pub mean_points_3d: f64,
-    /// 3D instances (coarse particles placed).
+    /// 3D instances (see [`SceneSummary::instances_3d`](crate::scene::SceneSummary)).
     pub instances_3d: usize,
 }
 
@@ -112,7 +112,7 @@ pub fn finalize(
         r.scenes += 1;
         r.images += s.images;
         r.instances_2d += s.instances_2d;
-        r.instances_3d += s.particles;
+        r.instances_3d += s.instances_3d_or_placed();
         *points.entry(s.gradation.clone()).or_default() += s.points_3d;
     }
     let mut table: Vec<Table2Row> = rows
@@ -143,7 +143,7 @@ pub fn finalize(
             "scenes": summaries.len(),
             "images": coco.images.len(),
             "instances_2d": coco.annotations.len(),
-            "instances_3d": summaries.iter().map(|s| s.particles).sum::<usize>(),
+            "instances_3d": summaries.iter().map(|s| s.instances_3d_or_placed()).sum::<usize>(),
             "masks_dropped": dropped,
         },
         "coco": "coco/annotations.json",

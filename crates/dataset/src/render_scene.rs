@@ -25,8 +25,9 @@ fn transform(p: &Particle) -> Transform {
 }
 
 /// The render scene of `pile`. Coarse particles carry their ids (1..N) into the instance pass;
-/// small particles and grains are fines (id 0), as only particles > 9.5 mm are annotated.
-pub fn build(pile: &Pile, lib: &Library, recipe: &SceneRecipe) -> RenderScene {
+/// small particles carry theirs (N+1..) when `label_small` (the `paper` layout labels them,
+/// as the published code did), else they are fines (id 0) like the grains.
+pub fn build(pile: &Pile, lib: &Library, recipe: &SceneRecipe, label_small: bool) -> RenderScene {
     build_parts(
         &PileParts {
             container: &pile.container,
@@ -34,10 +35,34 @@ pub fn build(pile: &Pile, lib: &Library, recipe: &SceneRecipe) -> RenderScene {
             small: &pile.small,
             fines: &pile.fines,
             grains: &pile.grains,
+            label_small,
         },
         lib,
         recipe,
     )
+}
+
+/// `scene` (built by [`build`] from `pile`) without the fines: the surface replaced by the base
+/// terrain (or removed), no grains. Its id pass is the reference of the `paper` layout's label
+/// rule (the published code renders its labels a second time with the fines layer hidden).
+pub fn without_fines(scene: &RenderScene, fines: &FinesSurface) -> RenderScene {
+    let mut out = scene.clone();
+    out.grains.clear();
+    out.fines = match (&fines.terrain, &scene.fines) {
+        (Some(t), Some(hf)) => {
+            let mut hf = hf.clone();
+            for j in 0..hf.ny {
+                for i in 0..hf.nx {
+                    let x = hf.origin[0] as f64 + i as f64 * hf.cell as f64;
+                    let y = hf.origin[1] as f64 + j as f64 * hf.cell as f64;
+                    hf.heights[(j * hf.nx + i) as usize] = t.at(x, y) as f32;
+                }
+            }
+            Some(hf)
+        }
+        _ => None,
+    };
+    out
 }
 
 /// What the renderer needs of a pile: the parts a saved `scene.json` and `grains.bin` hold.
@@ -52,6 +77,8 @@ pub struct PileParts<'a> {
     pub fines: &'a FinesSurface,
     /// The grains.
     pub grains: &'a Grains,
+    /// Small particles carry their ids into the instance pass.
+    pub label_small: bool,
 }
 
 /// [`build`] from the parts of a pile.
@@ -90,7 +117,7 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
     instances.extend(pile.small.iter().map(|p| Instance {
         shape: p.shape,
         transform: transform(p),
-        particle_id: 0,
+        particle_id: if pile.label_small { p.id } else { 0 },
         material: SMALL_MATERIAL,
     }));
     let grains = pile

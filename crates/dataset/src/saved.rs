@@ -158,6 +158,7 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
             small: &file.pile.small_particles,
             fines: &file.pile.fines,
             grains: &grains,
+            label_small: config.pile.layout == crate::config::LayoutName::Paper,
         },
         &lib,
         &file.recipe,

@@ -6,15 +6,18 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use ballast_annotate::masks::{instance_masks, visible_fraction, DropCounts, MaskFilter};
+use ballast_annotate::masks::{
+    id_pixel_counts, instance_masks, unburied_fraction, visible_fraction, DropCounts, LabelRule,
+    MaskFilter,
+};
 use ballast_annotate::pointcloud::{fuse, write_ply, ViewPasses};
 use ballast_annotate::silhouette::silhouette;
 use ballast_annotate::{exr_io, heightmap, overlay};
 use ballast_coco::{Annotation, Image, Segmentation};
 use ballast_grading::{Gradation, SIEVES};
 use ballast_mesh::TriMesh;
-use ballast_pile::{build_scene, Layout, Particle, SceneSpec};
-use ballast_render::camera::Camera;
+use ballast_pile::{build_scene, Particle, SceneSpec};
+use ballast_render::camera::{Camera, Projection};
 use ballast_render::light::LightSetup;
 use ballast_render::passes::render_passes;
 use ballast_render::render::render_setups;
@@ -47,8 +50,18 @@ pub struct SceneSummary {
     pub realised_fi_9_5: f64,
     /// Largest |realised - target| percent passing over the sieves.
     pub psd_max_deviation: f64,
-    /// Coarse particles placed (3D instances).
+    /// Coarse particles placed.
     pub particles: usize,
+    /// Small particles labelled like the coarse ones (the `paper` layout; 0 elsewhere).
+    #[serde(default)]
+    pub labelled_small: usize,
+    /// 3D instances: labelled particles with some part above the fines surface (in the dense
+    /// and sparse layouts, the coarse particles placed, as before).
+    #[serde(default)]
+    pub instances_3d: usize,
+    /// Which rule kept or dropped the 2D masks.
+    #[serde(default = "default_rule")]
+    pub label_rule: LabelRule,
     /// Images (one per lighting).
     pub images: usize,
     /// Annotated 2D instances over all images.
@@ -59,6 +72,17 @@ pub struct SceneSummary {
     pub points_3d: usize,
 }
 
+impl SceneSummary {
+    /// [`SceneSummary::instances_3d`], or the coarse count for summaries written before it.
+    pub fn instances_3d_or_placed(&self) -> usize {
+        if self.instances_3d > 0 {
+            self.instances_3d
+        } else {
+            self.particles
+        }
+    }
+}
+
 /// A scene's COCO fragment, merged by finalize (written once per scene, never rewritten).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CocoFragment {
@@ -66,6 +90,30 @@ pub struct CocoFragment {
     pub images: Vec<Image>,
     /// Annotations of every image.
     pub annotations: Vec<Annotation>,
+}
+
+fn default_rule() -> LabelRule {
+    LabelRule::Silhouette
+}
+
+/// Height of the `paper` layout's camera over the floor centre, m (`--camera_height 0.7`).
+pub const PAPER_CAMERA_HEIGHT_M: f64 = 0.7;
+
+/// Half the field of view's tangent of the `paper` layout's camera: Blender's default lens,
+/// 50 mm on a 36 mm sensor (39.6 degrees), which the runner never changes.
+pub const PAPER_CAMERA_HALF_TAN: f64 = 18.0 / 50.0;
+
+/// The `paper` layout's camera: straight down from [`PAPER_CAMERA_HEIGHT_M`], `res` px square.
+pub fn paper_camera(res: u32) -> Camera {
+    let f = res as f64 / 2.0 / PAPER_CAMERA_HALF_TAN;
+    Camera::look_at(
+        Projection::Pinhole,
+        (res, res),
+        (f, f),
+        [0.0, 0.0, PAPER_CAMERA_HEIGHT_M],
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+    )
 }
 
 /// Stable COCO image id of lighting `l` of scene `index`.
@@ -128,13 +176,16 @@ pub fn plan_scene(
 ) -> Result<ScenePlan, String> {
     let t0 = Instant::now();
     let recipe = SceneRecipe::sample(config, index, id, gradation.clone())?;
-    let layout = match config.pile.layout {
-        LayoutName::Dense => Layout::Dense,
-        LayoutName::Paper => Layout::Paper,
-    };
+    let layout = config.pile.layout.pile_layout();
     let mut spec = SceneSpec::new(gradation.clone(), layout, config.seed);
     spec.scene = index;
-    spec.count = (config.pile.count_min, config.pile.count_max);
+    let d = spec.count;
+    spec.count = match (config.pile.count_min, config.pile.count_max) {
+        (Some(a), Some(b)) => (a, b),
+        (Some(a), None) => (a, d.1.max(a)),
+        (None, Some(b)) => (d.0.min(b), b),
+        (None, None) => d,
+    };
     spec.depth_layers = config.pile.depth_layers;
     spec.config.density = config.pile.density_kg_m3;
     if let Some(f) = config.pile.friction {
@@ -149,18 +200,25 @@ pub fn plan_scene(
     if let Some([x, y]) = config.pile.container_m {
         spec.config.container.width = x;
         spec.config.container.depth = y;
+        if layout == ballast_pile::Layout::Paper {
+            // The runner's terrain scales with the floor.
+            spec.config.terrain_height =
+                ballast_pile::PaperRun::for_gradation(gradation, x).terrain_height;
+        }
     }
     if let Some(n) = config.pile.fines_porosity {
         spec.config.fines.porosity = n;
     }
     let scene = build_scene(lib, &spec).map_err(|e| format!("pile: {e}"))?;
     let pile_seconds = t0.elapsed().as_secs_f64();
-    let rs = render_scene::build(&scene.pile, lib, &recipe);
+    let label_small = config.pile.layout == LayoutName::Paper;
+    let rs = render_scene::build(&scene.pile, lib, &recipe, label_small);
     let res = config.render.resolution;
-    let top = match config.render.camera.as_str() {
-        "orthographic" => {
+    let top = match (config.render.camera.as_str(), config.pile.layout) {
+        ("orthographic", _) => {
             Camera::top_down_orthographic(&rs.container, res, res, rs.container.wall_height as f64)
         }
+        (_, LayoutName::Paper) => paper_camera(res),
         _ => Camera::top_down_pinhole(&rs.container, res, res, 40.0),
     };
     let setups = LightSetup::build_all(&recipe.lightings).map_err(|e| format!("lighting: {e}"))?;
@@ -231,8 +289,25 @@ pub fn generate_scene(
         min_visible_fraction: config.annotate.min_visible_fraction,
         min_largest_piece_share: config.annotate.min_largest_piece_share,
     };
-    let by_id: BTreeMap<u32, &Particle> = pile.particles.iter().map(|p| (p.id, p)).collect();
+    let rule = if config.pile.layout == LayoutName::Paper {
+        LabelRule::FinesBurial
+    } else {
+        LabelRule::Silhouette
+    };
+    let labelled: Vec<&Particle> = match rule {
+        LabelRule::FinesBurial => pile.particles.iter().chain(&pile.small).collect(),
+        LabelRule::Silhouette => pile.particles.iter().collect(),
+    };
+    let by_id: BTreeMap<u32, &Particle> = labelled.iter().map(|p| (p.id, *p)).collect();
     let world: Vec<TriMesh> = pile.particles.iter().map(|p| world_mesh(p, lib)).collect();
+    let without_fines = match rule {
+        LabelRule::FinesBurial => {
+            let bare = render_scene::without_fines(&rs, &pile.fines);
+            let bare = PreparedScene::build(&bare).map_err(|e| format!("render: {e}"))?;
+            id_pixel_counts(&render_passes(&bare, &top).instance)
+        }
+        LabelRule::Silhouette => BTreeMap::new(),
+    };
     let mut dropped = DropCounts::default();
     let mut kept = Vec::new();
     for m in &masks {
@@ -242,13 +317,38 @@ pub fn generate_scene(
                 m.id
             ));
         };
-        let wm = &world[(p.id - 1) as usize];
-        let sil = silhouette(&top, &wm.vertices, &wm.triangles).pixels();
-        match filter.judge(m, sil) {
+        let (verdict, vf) = match rule {
+            LabelRule::FinesBurial => {
+                let bare = without_fines.get(&m.id).copied().unwrap_or(0);
+                (
+                    filter.judge_burial(m, bare),
+                    unburied_fraction(m.pixels, bare),
+                )
+            }
+            LabelRule::Silhouette => {
+                let wm = &world[(p.id - 1) as usize];
+                let sil = silhouette(&top, &wm.vertices, &wm.triangles).pixels();
+                (filter.judge(m, sil), visible_fraction(m.pixels, sil))
+            }
+        };
+        match verdict {
             Some(r) => dropped.add(r),
-            None => kept.push((m, *p, visible_fraction(m.pixels, sil))),
+            None => kept.push((m, *p, vf)),
         }
     }
+    let instances_3d = match rule {
+        LabelRule::FinesBurial => labelled
+            .iter()
+            .filter(|p| {
+                let m = &lib.shapes[p.shape as usize].mesh;
+                m.vertices.iter().any(|&v| {
+                    let w = p.to_world(v);
+                    w[2] > pile.fines.surface_at(w[0], w[1])
+                })
+            })
+            .count(),
+        LabelRule::Silhouette => pile.particles.len(),
+    };
     let mut images = Vec::new();
     let mut annotations = Vec::new();
     for (l, (name, _)) in out.images.iter().enumerate() {
@@ -444,6 +544,9 @@ pub fn generate_scene(
         realised_fi_9_5: scene.realised_indices.fi_9_5,
         psd_max_deviation: scene.psd_max_deviation.1,
         particles: pile.particles.len(),
+        labelled_small: labelled.len() - pile.particles.len(),
+        instances_3d,
+        label_rule: rule,
         images: n_images,
         instances_2d: n_ann,
         dropped,

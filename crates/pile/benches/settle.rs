@@ -12,7 +12,10 @@ fn main() {
     let lib = ballast_shapes::Library::builtin();
     let threads = rayon::current_num_threads();
     for (layout, name) in [
-        (Layout::Paper, "paper, 500 coarse"),
+        (
+            Layout::Sparse,
+            "sparse (the paper text's 1 m^2), 500 coarse",
+        ),
         (Layout::Dense, "dense default"),
     ] {
         let mut spec = SceneSpec::new(preset("fi23").expect("preset"), layout, 1);

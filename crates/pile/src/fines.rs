@@ -20,6 +20,7 @@ use crate::columns::Columns;
 use crate::grains::{Grain, Grains};
 use crate::physics::{self, BodyInit, ShapeCache, SimSetup, SurfaceField};
 use crate::release::place_spheres;
+use crate::terrain::Terrain;
 use crate::{key_rng, FinesTarget, Particle, PileConfig, PileError, SettleStats, Shake, Timings};
 use ballast_core::SeedKey;
 use ballast_mesh::TriMesh;
@@ -140,12 +141,20 @@ pub struct FinesSurface {
     pub exposed_fraction: f64,
     /// Share of the coarse particles' volume below the fines surface.
     pub buried_fraction: f64,
+    /// The base terrain the fines fill from (none: the flat floor).
+    #[serde(default)]
+    pub terrain: Option<Terrain>,
 }
 
 impl FinesSurface {
-    /// Surface height at (x, y), m.
+    /// Surface height at (x, y), m: the fines, or the terrain where it rises above them.
     pub fn surface_at(&self, x: f64, y: f64) -> f64 {
-        (self.height + self.displacement.at(x, y)).max(0.0)
+        (self.height + self.displacement.at(x, y)).max(self.base_at(x, y))
+    }
+
+    /// Height of what the fines lie on at (x, y), m: the terrain, or the floor (0).
+    pub fn base_at(&self, x: f64, y: f64) -> f64 {
+        self.terrain.as_ref().map_or(0.0, |t| t.at(x, y))
     }
 
     /// Realised solid volume of all fines (surface + small particles + grains), m^3.
@@ -177,17 +186,37 @@ pub fn displacement_grid(cols: &Columns, d: &Displacement) -> Vec<f64> {
     out
 }
 
-/// Void volume V_hf under the surface max(0, h + disp[c]) outside all solids, m^3.
-/// Summed in fixed-size chunks so the result does not depend on the thread count.
-pub fn void_volume(cols: &Columns, disp: &[f64], h: f64) -> f64 {
+/// The base (terrain height, or 0 without one) at every cell centre of `cols`.
+pub fn base_grid(cols: &Columns, terrain: Option<&Terrain>) -> Vec<f64> {
+    let mut out = vec![0.0; cols.nx * cols.ny];
+    if let Some(t) = terrain {
+        for j in 0..cols.ny {
+            for i in 0..cols.nx {
+                let (x, y) = cols.centre(i, j);
+                out[cols.index(i, j)] = t.at(x, y);
+            }
+        }
+    }
+    out
+}
+
+/// Void volume V_hf between the base `base[c]` and the surface max(base[c], h + disp[c])
+/// outside all solids, m^3. Summed in fixed-size chunks so the result does not depend on the
+/// thread count.
+pub fn void_volume(cols: &Columns, disp: &[f64], base: &[f64], h: f64) -> f64 {
     let parts: Vec<f64> = (0..cols.nx * cols.ny)
         .collect::<Vec<_>>()
         .par_chunks(4096)
         .map(|cs| {
             cs.iter()
                 .map(|&c| {
-                    let s = (h + disp[c]).max(0.0);
-                    s - cols.occupied_below(c, s)
+                    let b = base[c];
+                    let s = (h + disp[c]).max(b);
+                    if b > 0.0 {
+                        s - b - (cols.occupied_below(c, s) - cols.occupied_below(c, b))
+                    } else {
+                        s - cols.occupied_below(c, s)
+                    }
                 })
                 .sum::<f64>()
         })
@@ -199,6 +228,7 @@ pub fn void_volume(cols: &Columns, disp: &[f64], h: f64) -> f64 {
 fn solve_height(
     cols: &Columns,
     disp: &[f64],
+    base: &[f64],
     porosity: f64,
     solid: f64,
     cfg: &PileConfig,
@@ -206,7 +236,7 @@ fn solve_height(
     let dmax = disp.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
     let mut lo = -dmax - 1e-6;
     let mut hi = cfg.container.wall_height;
-    let cap = (1.0 - porosity) * void_volume(cols, disp, hi);
+    let cap = (1.0 - porosity) * void_volume(cols, disp, base, hi);
     if solid > cap {
         let c = cfg.container;
         return Err(PileError::ContainerFull {
@@ -222,7 +252,7 @@ fn solve_height(
     }
     for _ in 0..100 {
         let mid = 0.5 * (lo + hi);
-        if (1.0 - porosity) * void_volume(cols, disp, mid) < solid {
+        if (1.0 - porosity) * void_volume(cols, disp, base, mid) < solid {
             lo = mid;
         } else {
             hi = mid;
@@ -232,7 +262,34 @@ fn solve_height(
         }
     }
     let h = 0.5 * (lo + hi);
-    Ok((h, void_volume(cols, disp, h)))
+    Ok((h, void_volume(cols, disp, base, h)))
+}
+
+/// A collider height field over the container on a grid of about `cell` m, from `height`.
+pub(crate) fn surface_field(
+    c: &crate::Container,
+    cell: f64,
+    height: &(dyn Fn(f64, f64) -> f64 + Sync),
+) -> SurfaceField {
+    let nxv = (c.width / cell).round() as usize + 1;
+    let nyv = (c.depth / cell).round() as usize + 1;
+    let mut heights = vec![0.0; nxv * nyv];
+    heights
+        .par_chunks_mut(nxv)
+        .enumerate()
+        .for_each(|(j, row)| {
+            let y = -c.depth / 2.0 + j as f64 * c.depth / (nyv - 1) as f64;
+            for (i, h) in row.iter_mut().enumerate() {
+                let x = -c.width / 2.0 + i as f64 * c.width / (nxv - 1) as f64;
+                *h = height(x, y);
+            }
+        });
+    SurfaceField {
+        nx: nxv,
+        ny: nyv,
+        heights,
+        solid: false,
+    }
 }
 
 /// World-space render meshes of particles.
@@ -258,6 +315,7 @@ pub(crate) fn build_fines(
     cfg: &PileConfig,
     key: SeedKey,
     coarse_median_scale: f64,
+    terrain: Option<Terrain>,
 ) -> Result<FinesOut, PileError> {
     let fc = &cfg.fines;
     let c = cfg.container;
@@ -274,8 +332,10 @@ pub(crate) fn build_fines(
         key,
     );
     let disp = displacement_grid(&coarse_cols, &displacement);
+    let base = base_grid(&coarse_cols, terrain.as_ref());
+    let base_at = |x: f64, y: f64| terrain.as_ref().map_or(0.0, |t| t.at(x, y));
     let v_f = target.mass / cfg.density;
-    let (h0, _) = solve_height(&coarse_cols, &disp, fc.porosity, v_f, cfg)?;
+    let (h0, _) = solve_height(&coarse_cols, &disp, &base, fc.porosity, v_f, cfg)?;
     let fines_s1 = t0.elapsed().as_secs_f64();
 
     // Small particles (2.54-9.5 mm, uniform sizes) dropped on the surface.
@@ -286,9 +346,13 @@ pub(crate) fn build_fines(
     let mut v_small = 0.0;
     for _ in 0..n_small {
         let shape = rng.index(lib.shapes.len()) as u32;
-        let size = rng.range(fc.small_size.0, fc.small_size.1);
+        let drawn = rng.range(fc.small_size.0, fc.small_size.1);
         let m = &lib.shapes[shape as usize].morphology;
-        let scale = size / m.b;
+        let (size, scale) = if fc.small_size_is_deq {
+            (drawn * m.b, drawn)
+        } else {
+            (drawn, drawn / m.b)
+        };
         let vol = m.volume * scale.powi(3);
         // Small particles are fines: never let them take more than half the fines budget
         // (only bites for nearly clean gradations in a small container).
@@ -298,7 +362,7 @@ pub(crate) fn build_fines(
         v_small += vol;
         small_specs.push((shape, size, scale, vol * cfg.density));
     }
-    let surface0 = |x: f64, y: f64| (h0 + displacement.at(x, y)).max(0.0);
+    let surface0 = |x: f64, y: f64| (h0 + displacement.at(x, y)).max(base_at(x, y));
     let radii: Vec<f64> = small_specs
         .iter()
         .map(|s| shapes.radius[s.0 as usize] * s.2)
@@ -343,25 +407,11 @@ pub(crate) fn build_fines(
         .collect();
     // The surface as a collider on a grid of at least 4 mm: its displacement has wavelengths
     // of an eighth of the container and more, and a finer mesh only slows the contacts.
+    // The fines part of it lowered by `small_sink` while they fall (never below the base).
     let hf_cell = (0.5 * fc.small_size.0).max(fc.cell).max(0.004);
-    let nxv = (c.width / hf_cell).round() as usize + 1;
-    let nyv = (c.depth / hf_cell).round() as usize + 1;
-    let mut heights = vec![0.0; nxv * nyv];
-    heights
-        .par_chunks_mut(nxv)
-        .enumerate()
-        .for_each(|(j, row)| {
-            let y = -c.depth / 2.0 + j as f64 * c.depth / (nyv - 1) as f64;
-            for (i, h) in row.iter_mut().enumerate() {
-                let x = -c.width / 2.0 + i as f64 * c.width / (nxv - 1) as f64;
-                *h = surface0(x, y);
-            }
-        });
-    let field = SurfaceField {
-        nx: nxv,
-        ny: nyv,
-        heights,
-    };
+    let field = surface_field(&c, hf_cell, &|x, y| {
+        (h0 + displacement.at(x, y) - fc.small_sink).max(base_at(x, y))
+    });
     let mut sorted: Vec<f64> = small_specs.iter().map(|s| s.2).collect();
     sorted.sort_by(f64::total_cmp);
     let small_lu = sorted
@@ -440,6 +490,7 @@ pub(crate) fn build_fines(
         let (hh, vv) = solve_height(
             &all_cols,
             &disp,
+            &base,
             fc.porosity,
             (v_f - v_small - v_grain).max(0.0),
             cfg,
@@ -449,7 +500,8 @@ pub(crate) fn build_fines(
         // Grains are fines of their own sizes: never more than the gradation holds between
         // their smallest and largest size (so the PSD still holds), nor half the fines left.
         let budget = (0.5 * (v_f - v_small).max(0.0)).min(grain_band);
-        grains = scatter_grains(lib, &all_cols, &disp, &displacement, h, fc, budget, key);
+        let surf = |x: f64, y: f64| (h + displacement.at(x, y)).max(base_at(x, y));
+        grains = scatter_grains(lib, &all_cols, &disp, &base, &surf, h, fc, budget, key);
         let vg = grains.solid_volume(lib);
         rounds += 1;
         let converged = (vg - v_grain).abs() <= 1e-4 * v_f.max(1e-12);
@@ -462,12 +514,12 @@ pub(crate) fn build_fines(
     let solid = (1.0 - fc.porosity) * void;
     let n = all_cols.nx * all_cols.ny;
     let exposed = (0..n)
-        .filter(|&k| all_cols.top(k) <= (h + disp[k]).max(0.0))
+        .filter(|&k| all_cols.top(k) <= (h + disp[k]).max(base[k]))
         .count() as f64
         / n as f64;
     let (mut below, mut total) = (0.0, 0.0);
     for (k, &d) in disp.iter().enumerate().take(n) {
-        let s = (h + d).max(0.0);
+        let s = (h + d).max(base[k]);
         below += coarse_cols.occupied_below(k, s);
         total += coarse_cols.occupied_below(k, f64::INFINITY);
     }
@@ -484,6 +536,7 @@ pub(crate) fn build_fines(
         grain_volume: v_grain,
         exposed_fraction: exposed,
         buried_fraction: if total > 0.0 { below / total } else { 0.0 },
+        terrain,
     };
     let grains_s = t2.elapsed().as_secs_f64();
     Ok(FinesOut {
@@ -538,14 +591,15 @@ fn scatter_grains(
     lib: &Library,
     cols: &Columns,
     disp: &[f64],
-    displacement: &Displacement,
+    base: &[f64],
+    surface: &(dyn Fn(f64, f64) -> f64 + Sync),
     h: f64,
     fc: &crate::FinesConfig,
     volume_budget: f64,
     key: SeedKey,
 ) -> Grains {
     let exposed: Vec<bool> = (0..cols.nx * cols.ny)
-        .map(|k| cols.top(k) <= (h + disp[k]).max(0.0))
+        .map(|k| cols.top(k) <= (h + disp[k]).max(base[k]))
         .collect();
     let exposed_area = exposed.iter().filter(|&&e| e).count() as f64 * cols.cell_area();
     // Mean grain volume: sizes uniform in [lo, hi], shapes uniform over the library.
@@ -585,7 +639,7 @@ fn scatter_grains(
                 for _ in 0..n {
                     let x = cx + (rng.uniform() - 0.5) * cols.cell;
                     let y = cy + (rng.uniform() - 0.5) * cols.cell;
-                    let z = (h + displacement.at(x, y)).max(0.0);
+                    let z = surface(x, y);
                     let q = rng.rotation();
                     let size = rng.range(lo, hi);
                     let shape = rng.index(lib.shapes.len()) as u32;

@@ -19,6 +19,7 @@ pub mod penetration;
 mod physics;
 mod release;
 pub mod scene;
+pub mod terrain;
 
 use ballast_core::SeedKey;
 use ballast_shapes::Library;
@@ -29,7 +30,8 @@ pub use columns::Columns;
 pub use fines::{Displacement, DisplacementMode, FinesSurface};
 pub use grains::{Grain, Grains};
 pub use penetration::{max_penetration, Penetration};
-pub use scene::{build_scene, Scene, SceneSpec};
+pub use scene::{build_scene, PaperRun, Scene, SceneSpec};
+pub use terrain::Terrain;
 
 /// Errors of the pile and fines stages. Each names the field or value at fault.
 #[derive(Debug, thiserror::Error)]
@@ -108,12 +110,15 @@ pub enum PileError {
     },
 }
 
-/// The two container layouts of DESIGN.md.
+/// The container layouts (DESIGN.md; docs/paper-fidelity.md says what each follows).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Layout {
-    /// 1 m x 1 m floor, 400-600 coarse particles (a sparse layer, as the paper's Table 2).
+    /// The published runner behind the paper's Table 2: 0.5 m x 0.5 m floor, 600-450 coarse
+    /// particles and 100-400 small ones by FI, a base terrain at high FI ([`PaperRun`]).
     Paper,
+    /// The paper's text: 1 m x 1 m floor, 400-600 coarse particles in a sparse layer.
+    Sparse,
     /// 0.5 m x 0.5 m floor, count derived from a target depth (default two median-size layers).
     #[default]
     Dense,
@@ -123,12 +128,12 @@ impl Layout {
     /// The layout's container.
     pub fn container(self) -> Container {
         match self {
-            Layout::Paper => Container {
+            Layout::Sparse => Container {
                 width: 1.0,
                 depth: 1.0,
                 wall_height: 2.0,
             },
-            Layout::Dense => Container {
+            Layout::Paper | Layout::Dense => Container {
                 width: 0.5,
                 depth: 0.5,
                 wall_height: 2.0,
@@ -136,10 +141,11 @@ impl Layout {
         }
     }
 
-    /// Parses `paper` or `dense`.
+    /// Parses `paper`, `sparse` or `dense`.
     pub fn parse(s: &str) -> Option<Layout> {
         match s {
             "paper" => Some(Layout::Paper),
+            "sparse" => Some(Layout::Sparse),
             "dense" => Some(Layout::Dense),
             _ => None,
         }
@@ -204,6 +210,14 @@ pub struct FinesConfig {
     pub grain_density: f64,
     /// Cap on the number of grains in a scene.
     pub max_grains: usize,
+    /// How far below the fines surface the small particles are dropped onto, m: the runner
+    /// lowers its fines layer by 0.2 in. while they fall, so they end up sunk into it.
+    #[serde(default)]
+    pub small_sink: f64,
+    /// `small_size` is the volume-equivalent diameter (the runner's `--top_fine_min_d` /
+    /// `--top_fine_max_d`), not the sieve size.
+    #[serde(default)]
+    pub small_size_is_deq: bool,
 }
 
 impl Default for FinesConfig {
@@ -218,6 +232,8 @@ impl Default for FinesConfig {
             grain_size: (0.000762, 0.00254),
             grain_density: 100_000.0,
             max_grains: 10_000_000,
+            small_sink: 0.0,
+            small_size_is_deq: false,
         }
     }
 }
@@ -254,6 +270,9 @@ pub struct PileConfig {
     pub max_steps: usize,
     /// Fines stage settings.
     pub fines: FinesConfig,
+    /// Peak height of the base terrain under the rocks, m (0: flat floor).
+    #[serde(default)]
+    pub terrain_height: f64,
 }
 
 impl PileConfig {
@@ -267,7 +286,9 @@ impl PileConfig {
             linear_damping: 0.1,
             angular_damping: 1.0,
             dt: 1.0 / 100.0,
-            solver_iterations: 8,
+            // The paper layout's 600 stones on 0.25 m^2 needed more iterations than the dense
+            // pile to keep render meshes within 1 mm of each other (1.8 mm at 8, fi7).
+            solver_iterations: if layout == Layout::Paper { 16 } else { 8 },
             shake: Shake {
                 count: 4,
                 tilt_deg: 20.0,
@@ -277,7 +298,20 @@ impl PileConfig {
             rest_speed: 0.01,
             rest_hold_s: 0.3,
             max_steps: 4000,
-            fines: FinesConfig::default(),
+            fines: match layout {
+                // The runner's fill rate (`--fine_density 0.74`), top particles up to exactly
+                // 3/8 in., sunk 0.2 in., and its hair-system grain density per real m^2.
+                Layout::Paper => FinesConfig {
+                    porosity: 0.26,
+                    small_size: (0.00254, 0.009525),
+                    small_size_is_deq: true,
+                    small_sink: 0.00508,
+                    grain_density: 10_000.0,
+                    ..FinesConfig::default()
+                },
+                Layout::Sparse | Layout::Dense => FinesConfig::default(),
+            },
+            terrain_height: 0.0,
         }
     }
 
@@ -380,6 +414,16 @@ impl PileConfig {
             }
         }
         nonneg("fines.grain_density", f.grain_density)?;
+        nonneg("fines.small_sink", f.small_sink)?;
+        nonneg("terrain_height", self.terrain_height)?;
+
+        if self.terrain_height >= self.container.wall_height {
+            return Err(PileError::InvalidConfig {
+                field: "terrain_height",
+                value: format!("{}", self.terrain_height),
+                reason: "must be below the top of the walls",
+            });
+        }
         Ok(())
     }
 }
@@ -663,7 +707,15 @@ pub fn build_pile(
             radius: shapes.radius[c.shape as usize] * c.scale,
         })
         .collect();
-    let spawn = release::release(&bodies, &cfg.container, key)?;
+    let terrain = (cfg.terrain_height > 0.0).then(|| {
+        Terrain::random(
+            cfg.container.width,
+            cfg.container.depth,
+            cfg.terrain_height,
+            key,
+        )
+    });
+    let spawn = release::release(&bodies, &cfg.container, cfg.terrain_height, key)?;
     let median_scale = {
         let mut s: Vec<f64> = coarse.iter().map(|c| c.scale).collect();
         s.sort_by(f64::total_cmp);
@@ -698,7 +750,12 @@ pub fn build_pile(
         shake_azimuth0: key_rng(key, "shake", 0).range(0.0, std::f64::consts::TAU),
         relax: true,
     };
-    let (poses, coarse_settle) = physics::simulate(&shapes, &dyn_bodies, &[], None, &sim)?;
+    let terrain_field = terrain.as_ref().map(|t| physics::SurfaceField {
+        solid: true,
+        ..fines::surface_field(&cfg.container, TERRAIN_CELL, &|x, y| t.at(x, y))
+    });
+    let (poses, coarse_settle) =
+        physics::simulate(&shapes, &dyn_bodies, &[], terrain_field.as_ref(), &sim)?;
     let particles: Vec<Particle> = coarse
         .iter()
         .zip(&dyn_bodies)
@@ -724,6 +781,7 @@ pub fn build_pile(
         cfg,
         key,
         median_scale,
+        terrain,
     )?;
     let mut timings = out.timings;
     timings.settle_s = settle_s;
@@ -741,6 +799,10 @@ pub fn build_pile(
         timings,
     })
 }
+
+/// Grid of the terrain collider, m: its finest octave spans an eighth of the floor, so 1 cm
+/// columns follow it to a millimetre or two, and the smallest rock (9.5 mm) spans one.
+const TERRAIN_CELL: f64 = 0.01;
 
 /// A random stream for (`key`'s seed and scene, `stage`, `item`).
 pub(crate) fn key_rng(key: SeedKey, stage: &'static str, item: u64) -> ballast_core::Rng {

@@ -135,6 +135,11 @@ pub(crate) struct SurfaceField {
     pub ny: usize,
     /// heights[j * nx + i] at x = -w/2 + i w/(nx-1), y = -d/2 + j d/(ny-1).
     pub heights: Vec<f64>,
+    /// Build it as solid columns standing on the floor (one box per grid cell, as high as its
+    /// corners' mean) instead of a triangle sheet: heavy rocks piling on the base terrain
+    /// pushed through the sheet (a fi39 probe: one never came to rest, at 8 m/s), while a
+    /// box cannot be passed through; the steps are a fraction of a millimetre on its slopes.
+    pub solid: bool,
 }
 
 /// Simulation settings.
@@ -235,7 +240,7 @@ pub(crate) fn simulate(
     ];
     // With a fines surface the height field is the floor: a coplanar box under it where the
     // surface meets z = 0 would make two contact manifolds fight and bodies rock forever.
-    let skip = usize::from(surface.is_some());
+    let skip = usize::from(surface.is_some_and(|f| !f.solid));
     for &(center, half) in &statics[skip..] {
         let col = ColliderBuilder::cuboid(half.x, half.y, half.z)
             .translation(center)
@@ -243,7 +248,35 @@ pub(crate) fn simulate(
             .restitution(restitution);
         world.insert_collider(col, Some(ground));
     }
-    if let Some(f) = surface {
+    if let Some(f) = surface.filter(|f| f.solid) {
+        let (cx, cy) = (2.0 * hx / (f.nx - 1) as f32, 2.0 * hy / (f.ny - 1) as f32);
+        let mut boxes = Vec::with_capacity((f.nx - 1) * (f.ny - 1));
+        for j in 0..f.ny - 1 {
+            for i in 0..f.nx - 1 {
+                let at = |a: usize, b: usize| f.heights[b * f.nx + a];
+                let z = 0.25 * (at(i, j) + at(i + 1, j) + at(i, j + 1) + at(i + 1, j + 1)) * k;
+                if z <= 0.0 {
+                    continue;
+                }
+                let half = (z as f32) / 2.0;
+                let centre = Vector::new(
+                    -hx + (i as f32 + 0.5) * cx,
+                    -hy + (j as f32 + 0.5) * cy,
+                    half,
+                );
+                boxes.push((
+                    Pose::from_translation(centre),
+                    SharedShape::cuboid(cx / 2.0, cy / 2.0, half),
+                ));
+            }
+        }
+        if !boxes.is_empty() {
+            let col = ColliderBuilder::compound(boxes)
+                .friction(friction)
+                .restitution(restitution);
+            world.insert_collider(col, Some(ground));
+        }
+    } else if let Some(f) = surface {
         // The surface as a triangle mesh over its grid. (parry 0.31's HeightField let convex
         // bodies fall through a bumpy surface in a probe, while the same grid as a TriMesh
         // held them; the grid is the same either way.)

@@ -142,15 +142,16 @@ fn clear(hash: &Hash, placed: &[(usize, [f64; 3], f64)], p: [f64; 3], r: f64) ->
     true
 }
 
-/// Release poses of the coarse particles: positions from [`place_spheres`] on the bare floor,
-/// orientations uniformly random.
+/// Release poses of the coarse particles: positions from [`place_spheres`] above `floor_z` (0
+/// on the bare floor, the terrain's peak over a terrain), orientations uniformly random.
 pub(crate) fn release(
     specs: &[Spec],
     container: &Container,
+    floor_z: f64,
     key: SeedKey,
 ) -> Result<Vec<crate::physics::PoseF64>, PileError> {
     let radii: Vec<f64> = specs.iter().map(|s| s.radius).collect();
-    let pos = place_spheres(&radii, container, &|_, _, _| 0.0, key, "release")?;
+    let pos = place_spheres(&radii, container, &|_, _, _| floor_z, key, "release")?;
     Ok(pos
         .into_iter()
         .enumerate()

@@ -36,16 +36,80 @@ pub struct SceneSpec {
     pub coarse_porosity: f64,
 }
 
+/// What the published runner (AggreSyn `runners/run_displacement.sh`, `main_displacement.py`)
+/// sets per gradation, for the `paper` layout: its five FIs exactly, others interpolated
+/// linearly in the 3/8 in. FI (held flat beyond FI 7 and FI 39).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PaperRun {
+    /// Coarse particles released (`--num_ballasts`).
+    pub coarse: usize,
+    /// Small particles dropped on the fines (`--top_fine_num`).
+    pub small: usize,
+    /// Peak height of the base terrain, m (0 below FI 26.5: the runner lays one for FI30 and
+    /// FI39 only, of height 0.05 x scene x P9.5 / 12.5%).
+    pub terrain_height: f64,
+}
+
+/// The runner's (3/8 in. FI, coarse count, small count) for FI 7, 14, 23, 30, 39.
+const RUNNER: [(f64, f64, f64); 5] = [
+    (7.0, 600.0, 100.0),
+    (14.0, 600.0, 100.0),
+    (23.0, 500.0, 200.0),
+    (30.0, 450.0, 300.0),
+    (39.0, 450.0, 400.0),
+];
+
+impl PaperRun {
+    /// The runner's settings for `gradation` on a floor `width` m wide.
+    pub fn for_gradation(gradation: &Gradation, width: f64) -> Self {
+        let fi = FoulingIndices::of(gradation).fi_9_5;
+        let lerp = |k: usize| -> f64 {
+            let first = RUNNER[0];
+            let last = RUNNER[RUNNER.len() - 1];
+            let pick = |r: (f64, f64, f64)| if k == 1 { r.1 } else { r.2 };
+            if fi <= first.0 {
+                return pick(first);
+            }
+            if fi >= last.0 {
+                return pick(last);
+            }
+            let i = RUNNER
+                .iter()
+                .position(|r| r.0 > fi)
+                .unwrap_or(RUNNER.len() - 1);
+            let (a, b) = (RUNNER[i - 1], RUNNER[i]);
+            let t = (fi - a.0) / (b.0 - a.0);
+            pick(a) + t * (pick(b) - pick(a))
+        };
+        // 0.05 x scene x P9.5 / 0.125 with P9.5 a fraction: 0.4 x width x P9.5.
+        let p9_5 = gradation.passing(ballast_grading::COARSE_LIMIT_M) / 100.0;
+        PaperRun {
+            coarse: lerp(1).round() as usize,
+            small: lerp(2).round() as usize,
+            terrain_height: if fi >= 26.5 { 0.4 * width * p9_5 } else { 0.0 },
+        }
+    }
+}
+
 impl SceneSpec {
-    /// Defaults for `gradation` in `layout` with `seed`, scene 0.
+    /// Defaults for `gradation` in `layout` with `seed`, scene 0. The `paper` layout takes its
+    /// counts and terrain from [`PaperRun`].
     pub fn new(gradation: Gradation, layout: Layout, seed: u64) -> Self {
+        let mut config = PileConfig::for_layout(layout);
+        let mut count = (400, 600);
+        if layout == Layout::Paper {
+            let run = PaperRun::for_gradation(&gradation, config.container.width);
+            count = (run.coarse, run.coarse);
+            config.fines.small_count = (run.small, run.small);
+            config.terrain_height = run.terrain_height;
+        }
         SceneSpec {
             gradation,
             layout,
             seed,
             scene: 0,
-            config: PileConfig::for_layout(layout),
-            count: (400, 600),
+            config,
+            count,
             depth_layers: 2.0,
             // Loose, uncompacted angular rock: a little above the 0.40 of compacted ballast,
             // so the settled pile reaches the target depth.
@@ -96,7 +160,7 @@ pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> 
         })
     })?;
     let target = match spec.layout {
-        Layout::Paper => {
+        Layout::Paper | Layout::Sparse => {
             if spec.count.0 == 0 || spec.count.0 > spec.count.1 {
                 return Err(PileError::InvalidConfig {
                     field: "count",

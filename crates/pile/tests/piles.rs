@@ -4,7 +4,7 @@
 use ballast_core::SeedKey;
 use ballast_grading::presets::preset;
 use ballast_grading::{Gradation, SIEVES};
-use ballast_pile::fines::{displacement_grid, void_volume};
+use ballast_pile::fines::{base_grid, displacement_grid, void_volume};
 use ballast_pile::{
     build_pile, build_scene, max_penetration, CoarseInput, Columns, FinesTarget, Grains, Layout,
     PileConfig, PileError, Scene, SceneSpec,
@@ -139,7 +139,8 @@ fn fines_volume_balance_holds_within_one_percent_on_an_independent_grid() {
             .collect();
         let cols = Columns::over_floor(c.width, c.depth, f.cell / 2.0, &meshes);
         let disp = displacement_grid(&cols, &f.displacement);
-        let void = void_volume(&cols, &disp, f.height);
+        let base = base_grid(&cols, f.terrain.as_ref());
+        let void = void_volume(&cols, &disp, &base, f.height);
         let realised = (1.0 - f.porosity) * void + f.small_volume + f.grain_volume;
         let target = s.fines_target.mass / s.pile.density;
         assert!(target > 0.0);
@@ -192,14 +193,19 @@ fn fines_height_rises_with_fouling_index() {
 fn small_particles_and_grains_are_in_the_configured_ranges() {
     for (g, l) in all() {
         let s = scene(g, l);
-        let fc = PileConfig::for_layout(l).fines;
+        let fc = SceneSpec::new(preset(g).unwrap(), l, 1).config.fines;
         assert!(
             (fc.small_count.0..=fc.small_count.1).contains(&s.pile.small.len()),
             "{g} {l:?}: {} small particles",
             s.pile.small.len()
         );
         for p in &s.pile.small {
-            assert!(p.size >= fc.small_size.0 && p.size <= fc.small_size.1);
+            let drawn = if fc.small_size_is_deq {
+                p.scale
+            } else {
+                p.size
+            };
+            assert!(drawn >= fc.small_size.0 && drawn <= fc.small_size.1);
         }
         assert!(!s.pile.grains.is_empty(), "{g} {l:?}: no grains");
         for gr in &s.pile.grains.items {

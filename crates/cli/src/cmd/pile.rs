@@ -28,8 +28,9 @@ pub struct Args {
     /// Scene index within the dataset.
     #[arg(long, default_value_t = 0)]
     scene: u64,
-    /// Container layout: `dense` (0.5 m x 0.5 m, two median-size layers) or `paper`
-    /// (1 m x 1 m, 400-600 coarse particles).
+    /// Container layout: `dense` (0.5 m x 0.5 m, two median-size layers), `paper` (the
+    /// published runner: 0.5 m x 0.5 m, 600-450 coarse particles by FI) or `sparse` (the
+    /// paper's text: 1 m x 1 m, 400-600 coarse particles).
     #[arg(long, default_value = "dense")]
     layout: String,
     /// Output folder (created if missing).
@@ -41,9 +42,10 @@ pub struct Args {
     /// Rock density, kg/m^3.
     #[arg(long, default_value_t = 2650.0, allow_negative_numbers = true)]
     density: f64,
-    /// Paper layout: coarse particle count, `N` or `MIN-MAX`.
-    #[arg(long, default_value = "400-600")]
-    count: String,
+    /// Paper and sparse layouts: coarse particle count, `N` or `MIN-MAX` (default: the
+    /// runner's count for the FI in `paper`, 400-600 in `sparse`).
+    #[arg(long)]
+    count: Option<String>,
     /// Dense layout: pile depth in coarse median sizes.
     #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     depth_layers: f64,
@@ -98,13 +100,18 @@ fn parse_count(s: &str) -> anyhow::Result<(usize, usize)> {
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let layout = Layout::parse(&args.layout).ok_or_else(|| {
-        anyhow::anyhow!("--layout '{}': expected 'paper' or 'dense'", args.layout)
+        anyhow::anyhow!(
+            "--layout '{}': expected 'paper', 'sparse' or 'dense'",
+            args.layout
+        )
     })?;
     let gradation = resolve_name(&args.gradation, Path::new("."))
         .with_context(|| format!("--gradation '{}'", args.gradation))?;
     let mut spec = SceneSpec::new(gradation, layout, args.seed);
     spec.scene = args.scene;
-    spec.count = parse_count(&args.count)?;
+    if let Some(c) = &args.count {
+        spec.count = parse_count(c)?;
+    }
     spec.depth_layers = args.depth_layers;
     let c = &mut spec.config;
     c.density = args.density;

@@ -46,7 +46,7 @@ count = 12
 seed = 5
 
 [pile]
-layout = "paper"
+layout = "sparse"
 count_min = 30
 count_max = 40
 container_m = [0.3, 0.3]
