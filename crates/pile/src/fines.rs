@@ -349,7 +349,10 @@ pub(crate) fn build_fines(
         let drawn = rng.range(fc.small_size.0, fc.small_size.1);
         let m = &lib.shapes[shape as usize].morphology;
         let (size, scale) = if fc.small_size_is_deq {
-            (drawn * m.b, drawn)
+            // A flat stone's sieve size exceeds its equivalent diameter; keep it a fine (b <=
+            // the top of the range), or it would count as coarse in the realised PSD.
+            let scale = drawn.min(fc.small_size.1 / m.b);
+            (scale * m.b, scale)
         } else {
             (drawn, drawn / m.b)
         };

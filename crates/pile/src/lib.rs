@@ -303,7 +303,7 @@ impl PileConfig {
                 // 3/8 in., sunk 0.2 in., and its hair-system grain density per real m^2.
                 Layout::Paper => FinesConfig {
                     porosity: 0.26,
-                    small_size: (0.00254, 0.009525),
+                    small_size: (0.00254, 0.0095),
                     small_size_is_deq: true,
                     small_sink: 0.00508,
                     grain_density: 10_000.0,

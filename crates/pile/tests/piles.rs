@@ -375,3 +375,15 @@ fn step_cap_reached_is_an_error_not_a_result() {
     assert!(matches!(err, PileError::NotSettled { .. }), "{err}");
     assert!(err.to_string().contains("step cap of 20 steps"), "{err}");
 }
+
+#[test]
+fn realised_fouling_index_is_within_a_tenth_of_the_target() {
+    for (g, l) in all() {
+        let s = scene(g, l);
+        let (t, r) = (s.target_indices.fi_9_5, s.realised_indices.fi_9_5);
+        assert!(
+            (r - t).abs() <= 0.1,
+            "{g} {l:?}: realised FI {r:.3} against {t:.3}"
+        );
+    }
+}
