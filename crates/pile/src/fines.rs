@@ -307,6 +307,7 @@ pub(crate) struct FinesOut {
     pub timings: Timings,
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn build_fines(
     lib: &Library,
     shapes: &ShapeCache,
