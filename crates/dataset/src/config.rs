@@ -365,10 +365,10 @@ impl Config {
                 "need 1 <= count_min <= count_max",
             ));
         }
-        if p.count_max > MAX_PILE_PARTICLES {
+        if let Some(max) = p.count_max.filter(|&m| m > MAX_PILE_PARTICLES) {
             return Err(bad(
                 "pile.count_max",
-                p.count_max,
+                max,
                 &format!("at most {MAX_PILE_PARTICLES} particles in one pile"),
             ));
         }

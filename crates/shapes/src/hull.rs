@@ -106,7 +106,7 @@ fn qhull_hull(points: &[[f64; 3]]) -> Result<TriMesh, HullError> {
     let qh = qhull::Qh::builder()
         .capture_stderr(false)
         .triangulate(true)
-        .build_from_iter(points.iter().map(|p| *p))
+        .build_from_iter(points.iter().copied())
         .map_err(failed)?;
     let mut triangles = Vec::with_capacity(qh.num_facets());
     for f in qh.facets() {

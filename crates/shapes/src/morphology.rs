@@ -64,8 +64,9 @@ impl Morphology {
         }
         let area = mesh.area();
         let hull_volume = hull.signed_volume();
-        // A closed mesh lies inside its convex hull; only rounding may make it larger.
-        if !(hull_volume >= volume * (1.0 - 1e-9)) {
+        // A closed mesh lies inside its convex hull; only rounding may make it larger (a NaN
+        // hull volume is refused too).
+        if hull_volume.is_nan() || hull_volume < volume * (1.0 - 1e-9) {
             return Err(MorphologyError::HullSmallerThanMesh {
                 hull: hull_volume,
                 mesh: volume,

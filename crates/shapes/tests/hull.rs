@@ -62,7 +62,7 @@ fn hull_cases_have_qhulls_hull_volume_and_convexity_within_1e_9() {
 /// moved far from the origin, in mm or in m. Star-shaped about its centre, so never
 /// self-intersecting.
 fn rock(rng: &mut Rng, k: usize) -> TriMesh {
-    let mut m = icosphere(if k % 3 == 0 { 3 } else { 2 });
+    let mut m = icosphere(if k.is_multiple_of(3) { 3 } else { 2 });
     let dents: Vec<([f64; 3], f64, f64)> = (0..1 + k % 2)
         .map(|_| (rng.unit_vector(), rng.range(0.5, 0.9), rng.range(0.2, 0.5)))
         .collect();
@@ -88,7 +88,7 @@ fn rock(rng: &mut Rng, k: usize) -> TriMesh {
     }
     let semi = [rng.range(0.4, 1.0), rng.range(0.6, 1.0), 1.0];
     let q = rng.rotation();
-    let size = if k % 2 == 0 {
+    let size = if k.is_multiple_of(2) {
         rng.range(10.0, 60.0) // mm
     } else {
         rng.range(0.01, 0.06) // m
