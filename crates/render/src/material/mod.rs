@@ -2,6 +2,7 @@
 //! texture or a user image (triplanar), with the paper's adaptive texture mixing of fines.
 
 pub mod bsdf;
+pub mod isotropy;
 pub mod noise;
 pub mod procedural;
 pub mod texture_file;

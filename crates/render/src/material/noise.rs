@@ -1,7 +1,62 @@
-//! Hash-based 3-D value noise and fractal sums (written here: a few lines, exact control over
-//! the output, and DEPENDENCIES.md advises against the `noise` crate).
+//! Seeded 3-D simplex gradient noise and fractal sums (written here: a few lines, exact control
+//! over the output, and DEPENDENCIES.md advises against the `noise` crate).
+//!
+//! Why simplex and why rotated: value noise on a cubic lattice shows its grid as axis-aligned
+//! squares wherever it is thresholded into speckle, and a detector trained on such images can
+//! learn the grid instead of the stone (the isotropy test of [`super::procedural`] measures it).
+//! Simplex noise has no cubic cells, its gradients come from a table of 32 directions spread
+//! evenly over the sphere (not the 12 cube edges of Perlin's), and every evaluation first
+//! rotates the point by a fixed generic rotation, octave after octave, so no lattice direction
+//! lines up with the object axes or with the lattice of another octave. All constants are
+//! literals and the arithmetic is plain f32, so the values are the same on every platform.
 
-use glam::Vec3A;
+use glam::{Mat3A, Vec3A};
+
+/// 32 unit gradients on a Fibonacci sphere.
+const GRADIENTS: [[f32; 3]; 32] = [
+    [0.248039, 0.000000, 0.968750],
+    [-0.311717, -0.285558, 0.906250],
+    [0.046925, 0.534681, 0.843750],
+    [0.379799, -0.495380, 0.781250],
+    [-0.684640, 0.121103, 0.718750],
+    [0.636650, 0.404985, 0.656250],
+    [-0.208890, -0.777062, 0.593750],
+    [-0.390487, 0.751860, 0.531250],
+    [0.829732, -0.303017, 0.468750],
+    [-0.844632, -0.348652, 0.406250],
+    [0.398017, 0.850540, 0.343750],
+    [0.287203, -0.915649, 0.281250],
+    [-0.844257, 0.489264, 0.218750],
+    [0.964680, 0.212082, 0.156250],
+    [-0.572596, -0.814459, 0.093750],
+    [-0.128448, 0.991224, 0.031250],
+    [0.764276, -0.644132, -0.031250],
+    [-0.994746, -0.041136, -0.093750],
+    [0.700123, 0.696716, -0.156250],
+    [-0.045073, -0.974739, -0.218750],
+    [-0.614847, 0.736792, -0.281250],
+    [0.930675, -0.125221, -0.343750],
+    [-0.750069, -0.521879, -0.406250],
+    [0.193875, 0.861792, -0.468750],
+    [0.421219, -0.735084, -0.531250],
+    [-0.766584, 0.244561, -0.593750],
+    [0.684968, 0.316473, -0.656250],
+    [-0.268416, -0.641367, -0.718750],
+    [-0.211268, 0.587379, -0.781250],
+    [0.475113, -0.249706, -0.843750],
+    [-0.408779, -0.107753, -0.906250],
+    [0.134149, 0.208632, -0.968750],
+];
+
+/// A rotation by 0.9 rad about (0.4, 0.7, -0.3) (columns of the matrix).
+const ROTATION: Mat3A = Mat3A::from_cols_array(&[
+    0.703_424, -0.1300051, -0.6987799, 0.4163543, 0.8721655, 0.2568587, 0.5760588, -0.4716206,
+    0.6676304,
+]);
+
+/// Scale that brings the kernel sum to about [-1, 1]: at 70 (the usual factor for r² = 0.6)
+/// 400 000 samples reached at most 0.65 with this table and r² = 0.5; 105 gives 0.97.
+const SCALE: f32 = 105.0;
 
 #[inline]
 fn hash3(x: i32, y: i32, z: i32, seed: u32) -> u32 {
@@ -17,84 +72,102 @@ fn hash3(x: i32, y: i32, z: i32, seed: u32) -> u32 {
 }
 
 #[inline]
-fn lattice(x: i32, y: i32, z: i32, seed: u32) -> f32 {
-    (hash3(x, y, z, seed) >> 8) as f32 / 16_777_216.0
+fn gradient(x: i32, y: i32, z: i32, seed: u32) -> Vec3A {
+    Vec3A::from(GRADIENTS[(hash3(x, y, z, seed) >> 27) as usize])
 }
 
+/// A unit direction drawn from `seed` (one of 32 spread over the sphere): a per-object grain or
+/// bedding direction.
 #[inline]
-fn fade(t: f32) -> f32 {
-    t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+pub fn direction(seed: u32) -> Vec3A {
+    gradient(0, 0, 0, seed ^ 0x51ed_270b)
 }
 
-/// Value noise in [0, 1) with a quintic fade (C2 continuous), lattice spacing 1.
+/// Simplex noise in about [-1, 1] (not rotated) and its analytic gradient.
 #[inline]
-pub fn value_noise(p: Vec3A, seed: u32) -> f32 {
-    let f = p.floor();
-    let (ix, iy, iz) = (f.x as i32, f.y as i32, f.z as i32);
-    let d = p - f;
-    let (u, v, w) = (fade(d.x), fade(d.y), fade(d.z));
-    let l = |a, b, c| lattice(ix + a, iy + b, iz + c, seed);
-    let x00 = l(0, 0, 0) + (l(1, 0, 0) - l(0, 0, 0)) * u;
-    let x10 = l(0, 1, 0) + (l(1, 1, 0) - l(0, 1, 0)) * u;
-    let x01 = l(0, 0, 1) + (l(1, 0, 1) - l(0, 0, 1)) * u;
-    let x11 = l(0, 1, 1) + (l(1, 1, 1) - l(0, 1, 1)) * u;
-    let y0 = x00 + (x10 - x00) * v;
-    let y1 = x01 + (x11 - x01) * v;
-    y0 + (y1 - y0) * w
+pub fn simplex_grad(p: Vec3A, seed: u32) -> (f32, Vec3A) {
+    const F3: f32 = 1.0 / 3.0;
+    const G3: f32 = 1.0 / 6.0;
+    let s = (p.x + p.y + p.z) * F3;
+    let cell = (p + Vec3A::splat(s)).floor();
+    let t = (cell.x + cell.y + cell.z) * G3;
+    let d0 = p - (cell - Vec3A::splat(t));
+    let (o1, o2) = if d0.x >= d0.y {
+        if d0.y >= d0.z {
+            ([1, 0, 0], [1, 1, 0])
+        } else if d0.x >= d0.z {
+            ([1, 0, 0], [1, 0, 1])
+        } else {
+            ([0, 0, 1], [1, 0, 1])
+        }
+    } else if d0.y < d0.z {
+        ([0, 0, 1], [0, 1, 1])
+    } else if d0.x < d0.z {
+        ([0, 1, 0], [0, 1, 1])
+    } else {
+        ([0, 1, 0], [1, 1, 0])
+    };
+    let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
+    let off = |o: [i32; 3]| Vec3A::new(o[0] as f32, o[1] as f32, o[2] as f32);
+    let corners = [
+        ([0, 0, 0], d0),
+        (o1, d0 - off(o1) + Vec3A::splat(G3)),
+        (o2, d0 - off(o2) + Vec3A::splat(2.0 * G3)),
+        ([1, 1, 1], d0 - Vec3A::splat(1.0 - 3.0 * G3)),
+    ];
+    let (mut n, mut g) = (0.0f32, Vec3A::ZERO);
+    for (o, d) in corners {
+        let t = 0.5 - d.length_squared();
+        if t > 0.0 {
+            let gr = gradient(i + o[0], j + o[1], k + o[2], seed);
+            let gd = gr.dot(d);
+            let t2 = t * t;
+            let t4 = t2 * t2;
+            n += t4 * gd;
+            g += gr * t4 - d * (8.0 * t * t2 * gd);
+        }
+    }
+    (SCALE * n, g * SCALE)
 }
 
-/// Value noise and its analytic gradient (same values as [`value_noise`]).
+/// Rotated simplex noise mapped to [0, 1) (about 0.5 on average), lattice spacing about 1.
 #[inline]
-pub fn value_noise_grad(p: Vec3A, seed: u32) -> (f32, Vec3A) {
-    let f = p.floor();
-    let (ix, iy, iz) = (f.x as i32, f.y as i32, f.z as i32);
-    let d = p - f;
-    let (u, v, w) = (fade(d.x), fade(d.y), fade(d.z));
-    let dfade = |t: f32| 30.0 * t * t * (t - 1.0) * (t - 1.0);
-    let (du, dv, dw) = (dfade(d.x), dfade(d.y), dfade(d.z));
-    let l = |a, b, c| lattice(ix + a, iy + b, iz + c, seed);
-    let (a, b, c, dd) = (l(0, 0, 0), l(1, 0, 0), l(0, 1, 0), l(1, 1, 0));
-    let (e, ff, g, h) = (l(0, 0, 1), l(1, 0, 1), l(0, 1, 1), l(1, 1, 1));
-    let k1 = b - a;
-    let k2 = c - a;
-    let k3 = e - a;
-    let k4 = a - b - c + dd;
-    let k5 = a - c - e + g;
-    let k6 = a - b - e + ff;
-    let k7 = -a + b + c - dd + e - ff - g + h;
-    let n = a + k1 * u + k2 * v + k3 * w + k4 * u * v + k5 * v * w + k6 * w * u + k7 * u * v * w;
-    let grad = Vec3A::new(
-        du * (k1 + k4 * v + k6 * w + k7 * v * w),
-        dv * (k2 + k4 * u + k5 * w + k7 * u * w),
-        dw * (k3 + k5 * v + k6 * u + k7 * u * v),
-    );
-    (n, grad)
+pub fn noise(p: Vec3A, seed: u32) -> f32 {
+    (0.5 + 0.5 * simplex_grad(ROTATION * p, seed).0).clamp(0.0, 0.999_999)
 }
 
 /// Gradient of [`fbm`] (the value is not needed by the bump mapping).
 #[inline]
 pub fn fbm_grad(p: Vec3A, octaves: u32, seed: u32) -> Vec3A {
+    // d/dp of 0.5 + 0.5 Σ a_k s(M_k p) / Σ a_k with M_k = f_k R^(k+1): 0.5 Σ a_k M_kᵀ ∇s / Σ a_k.
     let (mut g, mut amp, mut norm, mut freq) = (Vec3A::ZERO, 1.0, 0.0, 1.0);
+    let mut q = ROTATION * p;
+    let mut back = ROTATION.transpose();
     for k in 0..octaves {
-        g += value_noise_grad(p * freq, seed.wrapping_add(k * 1013)).1 * (amp * freq);
+        let (_, gs) = simplex_grad(q, seed.wrapping_add(k * 1013));
+        g += back * gs * (amp * freq);
         norm += amp;
         amp *= 0.5;
         freq *= 2.03;
+        q = ROTATION * q * 2.03;
+        back *= ROTATION.transpose();
     }
-    g / norm
+    g * (0.5 / norm)
 }
 
-/// Fractal sum of `octaves` value noises (lacunarity 2, gain 0.5), normalised to [0, 1).
+/// Fractal sum of `octaves` rotated simplex noises (lacunarity 2.03, gain 0.5), mapped to
+/// [0, 1) with mean about 0.5.
 #[inline]
 pub fn fbm(p: Vec3A, octaves: u32, seed: u32) -> f32 {
-    let (mut sum, mut amp, mut norm, mut freq) = (0.0, 1.0, 0.0, 1.0);
+    let (mut sum, mut amp, mut norm) = (0.0, 1.0, 0.0);
+    let mut q = ROTATION * p;
     for k in 0..octaves {
-        sum += amp * value_noise(p * freq, seed.wrapping_add(k * 1013));
+        sum += amp * simplex_grad(q, seed.wrapping_add(k * 1013)).0;
         norm += amp;
         amp *= 0.5;
-        freq *= 2.03;
+        q = ROTATION * q * 2.03;
     }
-    sum / norm
+    (0.5 + 0.5 * sum / norm).clamp(0.0, 0.999_999)
 }
 
 #[cfg(test)]
@@ -102,35 +175,53 @@ mod tests {
     use super::*;
 
     #[test]
-    fn analytic_gradient_matches_finite_differences() {
-        for i in 0..50 {
+    fn analytic_gradients_match_finite_differences() {
+        let h = 1e-3;
+        for i in 0..200 {
             let p = Vec3A::new(
                 i as f32 * 0.37 + 0.1,
                 i as f32 * 0.21 - 3.0,
                 (i % 7) as f32 * 0.53,
             );
-            let (n, g) = value_noise_grad(p, 4);
-            assert!((n - value_noise(p, 4)).abs() < 1e-6);
-            let h = 1e-3;
-            let fd = Vec3A::new(
-                value_noise(p + Vec3A::X * h, 4) - value_noise(p - Vec3A::X * h, 4),
-                value_noise(p + Vec3A::Y * h, 4) - value_noise(p - Vec3A::Y * h, 4),
-                value_noise(p + Vec3A::Z * h, 4) - value_noise(p - Vec3A::Z * h, 4),
-            ) / (2.0 * h);
-            assert!((fd - g).abs().max_element() < 2e-2, "{p}: {fd} vs {g}");
+            let (_, g) = simplex_grad(p, 4);
+            let fd = |f: &dyn Fn(Vec3A) -> f32| {
+                Vec3A::new(
+                    f(p + Vec3A::X * h) - f(p - Vec3A::X * h),
+                    f(p + Vec3A::Y * h) - f(p - Vec3A::Y * h),
+                    f(p + Vec3A::Z * h) - f(p - Vec3A::Z * h),
+                ) / (2.0 * h)
+            };
+            let s = fd(&|q| simplex_grad(q, 4).0);
+            assert!((s - g).abs().max_element() < 2e-2, "{p}: {s} vs {g}");
+            // fbm clamps only outside its range, which these points do not reach.
+            let f = fd(&|q| fbm(q, 3, 9));
+            let fg = fbm_grad(p, 3, 9);
+            assert!((f - fg).abs().max_element() < 2e-2, "fbm {p}: {f} vs {fg}");
         }
     }
 
     #[test]
-    fn noise_is_continuous_and_in_unit_range() {
-        let mut prev = value_noise(Vec3A::new(0.0, 0.0, 0.5), 1);
-        for i in 1..2000 {
-            let p = Vec3A::new(i as f32 * 0.003, i as f32 * 0.002, 0.5);
-            let v = value_noise(p, 1);
+    fn noise_is_continuous_spans_the_unit_range_and_is_centred() {
+        let mut prev = noise(Vec3A::new(0.0, 0.0, 0.5), 1);
+        let (mut lo, mut hi, mut sum) = (1.0f32, 0.0f32, 0.0f64);
+        let n = 20_000;
+        for i in 1..=n {
+            let p = Vec3A::new(i as f32 * 0.003, i as f32 * 0.002, 0.5 + i as f32 * 1e-4);
+            let v = noise(p, 1);
             assert!((0.0..1.0).contains(&v));
             assert!((v - prev).abs() < 0.05, "jump at {p}");
             prev = v;
+            lo = lo.min(v);
+            hi = hi.max(v);
+            sum += v as f64;
         }
+        // The thresholds of the looks assume this spread: most of [0, 1) is reached.
+        assert!(lo < 0.12 && hi > 0.88, "range [{lo}, {hi}]");
+        assert!(
+            (sum / n as f64 - 0.5).abs() < 0.05,
+            "mean {}",
+            sum / n as f64
+        );
         let f = fbm(Vec3A::new(3.3, 1.2, 0.1), 4, 9);
         assert!((0.0..1.0).contains(&f));
     }

@@ -8,7 +8,7 @@
 use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
-use super::noise::{fbm, value_noise};
+use super::noise::{direction, fbm, noise};
 
 /// A built-in solid texture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -48,7 +48,7 @@ impl RockLook {
             RockLook::Limestone => {
                 let base = Vec3::new(0.60, 0.58, 0.53);
                 let m = fbm(p * 0.5, 3, seed);
-                let speck = smoothstep(0.82, 0.9, value_noise(p * 6.0, seed ^ 77));
+                let speck = smoothstep(0.82, 0.9, noise(p * 6.0, seed ^ 77));
                 mix(
                     base * (0.8 + 0.35 * m),
                     Vec3::new(0.33, 0.32, 0.30),
@@ -58,7 +58,8 @@ impl RockLook {
             RockLook::Quartzite => {
                 let base = Vec3::new(0.28, 0.10, 0.075);
                 let m = fbm(p * 0.7, 3, seed);
-                let band = (p.x * 1.3 + p.y * 0.7 + 5.0 * fbm(p * 0.3, 2, seed ^ 5))
+                // Bedding runs in a direction of the stone's own, not of the object axes.
+                let band = (p.dot(direction(seed)) * 1.5 + 5.0 * fbm(p * 0.3, 2, seed ^ 5))
                     .sin()
                     .abs();
                 let vein = smoothstep(0.93, 0.99, 1.0 - band);
@@ -67,7 +68,7 @@ impl RockLook {
             RockLook::Basalt => {
                 let base = Vec3::new(0.075, 0.075, 0.08);
                 let m = fbm(p * 2.0, 3, seed);
-                let speck = smoothstep(0.9, 0.95, value_noise(p * 9.0, seed ^ 11));
+                let speck = smoothstep(0.86, 0.94, noise(p * 4.5, seed ^ 11));
                 mix(
                     base * (0.75 + 0.5 * m),
                     Vec3::new(0.28, 0.28, 0.27),
@@ -75,8 +76,8 @@ impl RockLook {
                 )
             }
             RockLook::Granite => {
-                let n = value_noise(p * 5.0, seed);
-                let n2 = value_noise(p * 5.0 + Vec3A::splat(17.3), seed ^ 3);
+                let n = noise(p * 5.0, seed);
+                let n2 = noise(p * 5.0 + Vec3A::splat(17.3), seed ^ 3);
                 let grey = Vec3::new(0.32, 0.31, 0.30) * (0.85 + 0.3 * fbm(p, 2, seed ^ 9));
                 let c = mix(grey, Vec3::new(0.04, 0.04, 0.04), smoothstep(0.28, 0.2, n));
                 let c = mix(c, Vec3::new(0.66, 0.63, 0.60), smoothstep(0.75, 0.85, n2));
@@ -97,7 +98,7 @@ impl RockLook {
 /// Fines: a base colour with patchy moisture (darker) and a granular speckle.
 fn fines(p: Vec3A, seed: u32, base: Vec3) -> Vec3 {
     let patches = fbm(p * 0.25, 3, seed);
-    let grain = value_noise(p * 8.0, seed ^ 101);
+    let grain = noise(p * 8.0, seed ^ 101);
     base * (0.7 + 0.45 * patches) * (0.8 + 0.4 * grain)
 }
 
@@ -135,5 +136,73 @@ mod tests {
             let a = avg(l);
             assert!(a.max_element() < 1.0 && a.min_element() > 0.0, "{l:?} {a}");
         }
+    }
+
+    /// Luminance of `look` on the plane z = 0.37 (feature units), `n` x `n` pixels of
+    /// `pixel` feature units each: the look as an orthographic camera sees a flat face.
+    /// Each pixel averages 2 x 2 sub-samples, as the renderer's pixel filter does: point
+    /// samples of a hard-edged round speckle would show the pixel grid's staircase instead.
+    fn plane_image(look: RockLook, n: usize, pixel: f32, seed: u32) -> Vec<f32> {
+        (0..n * n)
+            .map(|i| {
+                let mut l = 0.0;
+                for s in 0..4 {
+                    let x = ((i % n) as f32 + 0.25 + 0.5 * (s % 2) as f32) * pixel;
+                    let y = ((i / n) as f32 + 0.25 + 0.5 * (s / 2) as f32) * pixel;
+                    let c = look.albedo(Vec3A::new(x, y, 0.37), seed);
+                    l += 0.25 * (0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z);
+                }
+                l
+            })
+            .collect()
+    }
+
+    #[test]
+    fn looks_show_no_lattice_at_any_scale() {
+        // Gradient energy within ±7.5° of the image axes, relative to its isotropic share, for
+        // every look at three zooms (from a few pixels per speckle to many speckles per pixel
+        // row). An isotropic pattern gives 1 up to sampling noise (about ±0.05 over twelve 96 px images);
+        // value-noise speckle, whose cells are axis-aligned squares, gives 1.3 and more.
+        let looks = [
+            RockLook::Limestone,
+            RockLook::Quartzite,
+            RockLook::Basalt,
+            RockLook::Granite,
+            RockLook::FinesSoil,
+            RockLook::FinesDust,
+            RockLook::FinesClay,
+            RockLook::FinesSand,
+        ];
+        let mut worst = (1.0f64, RockLook::Limestone, 0.0f32);
+        let mut report = String::new();
+        for look in looks {
+            for pixel in [0.003f32, 0.007, 0.015] {
+                // Averaged over twelve stones: a look may have a grain direction of its own
+                // (quartzite bedding), drawn per stone, but no direction tied to the axes.
+                let mut h = vec![0.0; 36];
+                // Quartzite's bands give each small image one direction: more stones average it.
+                let stones = if look == RockLook::Quartzite { 48 } else { 12 };
+                for seed in 1..=stones {
+                    let img = plane_image(look, 96, pixel, seed);
+                    let hs = super::super::isotropy::orientation_histogram(&img, 96, 96, 36);
+                    h.iter_mut()
+                        .zip(hs)
+                        .for_each(|(a, b)| *a += b / stones as f64);
+                }
+                let e = super::super::isotropy::axis_excess(&h, 7.5);
+                report += &format!("{look:?} @ {pixel}: {e:.3}\n");
+                if (e - 1.0).abs() > (worst.0 - 1.0).abs() {
+                    worst = (e, look, pixel);
+                }
+            }
+        }
+        eprintln!("{report}");
+        assert!(
+            (worst.0 - 1.0).abs() < 0.15,
+            "{:?} at {} feature units per pixel: axis excess {:.3}\n{report}",
+            worst.1,
+            worst.2,
+            worst.0
+        );
     }
 }
