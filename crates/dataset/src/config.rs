@@ -84,6 +84,8 @@ pub struct Config {
     pub annotate: AnnotateSection,
     /// Which optional outputs to write.
     pub outputs: OutputsSection,
+    /// Looks of stones and fines, per-stone variation, fouling on the surface.
+    pub appearance: crate::appearance::AppearanceSection,
 }
 
 impl Default for Config {
@@ -100,6 +102,7 @@ impl Default for Config {
             render: RenderSection::default(),
             annotate: AnnotateSection::default(),
             outputs: OutputsSection::default(),
+            appearance: Default::default(),
         }
     }
 }
@@ -383,6 +386,7 @@ impl Config {
                 "must be in 0..1",
             ));
         }
+        self.appearance.validate()?;
         if !matches!(self.outputs.meshes.as_str(), "world" | "compact") {
             return Err(bad(
                 "outputs.meshes",

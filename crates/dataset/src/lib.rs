@@ -7,6 +7,7 @@
 //! shards may write into one shared folder, and [`finalize`] builds the manifest once every
 //! scene is there.
 
+pub mod appearance;
 pub mod config;
 pub mod finalize;
 pub mod layout;

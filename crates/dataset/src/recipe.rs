@@ -8,6 +8,7 @@ use ballast_render::light::LightingSpec;
 use ballast_render::material::procedural::RockLook;
 use serde::{Deserialize, Serialize};
 
+use crate::appearance::AppearanceRecipe;
 use crate::config::Config;
 
 /// Every choice that makes one scene.
@@ -27,6 +28,10 @@ pub struct SceneRecipe {
     pub fines_look: RockLook,
     /// Texture-mixing parameter r of paper Eq. (5), rising with FI.
     pub mix_r: f64,
+    /// Looks of the scene and how its stones vary (absent in recipes before issue 18: one
+    /// look, no variation).
+    #[serde(default)]
+    pub appearance: AppearanceRecipe,
     /// Lighting conditions, one image each.
     pub lightings: Vec<LightingSpec>,
     /// Seed of the per-pixel samplers.
@@ -34,9 +39,11 @@ pub struct SceneRecipe {
 }
 
 /// Texture-mixing strength for a gradation: r grows linearly with the 3/8 in. fouling index,
-/// from clean rock (r = 0) to r = 0.6 at FI 40, so fouled piles look dusty as in the paper.
+/// from clean rock (r = 0) to r = 0.15 at FI 40. Eq. (5) covers at least the share r of every
+/// point evenly, a veil that at r = 0.6 hid the stones' own colours; the patchy dust coating
+/// of the appearance stage carries the rest of the visible fouling.
 pub fn mix_r_for(fi_9_5: f64) -> f64 {
-    (fi_9_5 / 40.0 * 0.6).clamp(0.0, 0.6)
+    (fi_9_5 / 40.0 * 0.15).clamp(0.0, 0.15)
 }
 
 impl SceneRecipe {
@@ -61,9 +68,14 @@ impl SceneRecipe {
             RockLook::FinesClay,
             RockLook::FinesSand,
         ];
-        let rock_look = rocks[rng.index(rocks.len())];
-        let fines_look = fines[rng.index(fines.len())];
-        let mix_r = mix_r_for(gradation.indices().fi_9_5);
+        // These two draws are superseded by the appearance stream below but still taken, so
+        // the lightings that follow keep the values they had before per-stone looks.
+        let _ = rocks[rng.index(rocks.len())];
+        let _ = fines[rng.index(fines.len())];
+        let fi = gradation.indices().fi_9_5;
+        let (rock_look, fines_look, appearance) =
+            config.appearance.sample_scene(config.seed, index, fi)?;
+        let mix_r = mix_r_for(fi);
         let mut lightings = Vec::new();
         for l in &config.render.lightings {
             let spec = match l.as_str() {
@@ -95,6 +107,7 @@ impl SceneRecipe {
             rock_look,
             fines_look,
             mix_r,
+            appearance,
             lightings,
             render_seed: SeedKey::new(config.seed, index, "render").rng().next_u64(),
         })

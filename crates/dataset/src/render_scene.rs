@@ -7,14 +7,20 @@ use ballast_render::material::{Look, Material};
 use ballast_render::{Container, Grain, HeightField, Instance, RenderScene, ShapeMesh, Transform};
 use ballast_shapes::Library;
 
+use ballast_core::SeedKey;
+
+use crate::appearance::StoneLook;
 use crate::recipe::SceneRecipe;
 
-/// Material indices used by [`build`].
+/// Material indices used by [`build`]. The scene's primary rock look without per-stone
+/// variation (no instance uses it since issue 18; kept so material indices stay stable).
 pub const COARSE_MATERIAL: u32 = 0;
 /// Small particles and grains.
 pub const SMALL_MATERIAL: u32 = 1;
 /// The fines surface.
 pub const FINES_MATERIAL: u32 = 2;
+/// Coarse particle k (in pile order) has material `FIRST_STONE_MATERIAL + k`: its own look.
+pub const FIRST_STONE_MATERIAL: u32 = 3;
 
 fn transform(p: &Particle) -> Transform {
     Transform {
@@ -80,11 +86,12 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
     let mut instances: Vec<Instance> = pile
         .particles
         .iter()
-        .map(|p| Instance {
+        .enumerate()
+        .map(|(k, p)| Instance {
             shape: p.shape,
             transform: transform(p),
             particle_id: p.id,
-            material: COARSE_MATERIAL,
+            material: FIRST_STONE_MATERIAL + k as u32,
         })
         .collect();
     instances.extend(pile.small.iter().map(|p| Instance {
@@ -128,31 +135,58 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
         heights,
         material: FINES_MATERIAL,
     };
+    let a = &recipe.appearance;
+    let fines_look = match &a.fines_images {
+        // The fines surface shows one image; the stones' coatings use the same.
+        Some(files) => Look::Image {
+            path: files[0].clone(),
+            tile_m: a.tile_m as f32,
+        },
+        None => Look::Procedural(recipe.fines_look),
+    };
     let rock = Material {
         coarse: Look::Procedural(recipe.rock_look),
-        fine: Look::Procedural(recipe.fines_look),
+        fine: fines_look.clone(),
         mix_r: recipe.mix_r as f32,
         ..Material::default()
     };
     let small = Material {
         coarse: Look::Procedural(recipe.rock_look),
-        fine: Look::Procedural(recipe.fines_look),
+        fine: fines_look.clone(),
         mix_r: (recipe.mix_r * 1.5).min(1.0) as f32,
+        dust: a.dust as f32,
+        wet: a.wet as f32,
         ..Material::default()
     };
     let fines_mat = Material {
-        coarse: Look::Procedural(recipe.fines_look),
-        fine: Look::Procedural(recipe.fines_look),
+        coarse: fines_look.clone(),
+        fine: fines_look.clone(),
         mix_r: 0.0,
+        wet: a.wet as f32,
         ..Material::default()
     };
+    let stone = StoneLook {
+        appearance: a,
+        rock_look: recipe.rock_look,
+        fines: fines_look,
+        mix_r: recipe.mix_r,
+    };
+    let key = SeedKey::new(recipe.seed, recipe.index, "appearance");
+    let mut materials = vec![rock, small, fines_mat];
+    materials.extend(pile.particles.iter().map(|p| {
+        // Share of the stone's height (its volume-equivalent diameter) below the fines surface.
+        let r = 0.5 * p.scale;
+        let s = pile.fines.surface_at(p.translation[0], p.translation[1]);
+        let burial = ((s - (p.translation[2] - r)) / (2.0 * r)).clamp(0.0, 1.0);
+        stone.material(key.item(p.id as u64), burial)
+    }));
     RenderScene {
         container,
         shapes,
         instances,
         fines: Some(fines),
         grains,
-        materials: vec![rock, small, fines_mat],
+        materials,
         floor_material: FINES_MATERIAL,
     }
 }

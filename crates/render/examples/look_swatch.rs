@@ -10,13 +10,7 @@ fn main() {
     let pixel: f32 = args.next().map_or(0.03, |s| s.parse().expect("pixel"));
     std::fs::create_dir_all(&out).expect("create OUT_DIR");
     let n = 256u32;
-    for look in [
-        RockLook::Limestone,
-        RockLook::Quartzite,
-        RockLook::Basalt,
-        RockLook::Granite,
-        RockLook::FinesSoil,
-    ] {
+    for look in RockLook::ROCKS.into_iter().chain(RockLook::FINES) {
         let img = image::RgbImage::from_fn(n, n, |x, y| {
             let c = look.albedo(Vec3A::new(x as f32 * pixel, y as f32 * pixel, 0.37), 7);
             let s = |v: f32| (v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0) as u8;

@@ -56,6 +56,8 @@ pub struct Surface {
     pub roughness: f32,
     /// Instance-pass id.
     pub particle_id: u32,
+    /// Weight of the fines texture in the albedo ([`crate::material::ShadePoint::fines_cover`]).
+    pub fines_cover: f32,
 }
 
 #[inline]
@@ -95,14 +97,16 @@ pub fn surface(scene: &PreparedScene, hit: &Hit, ray: &Ray) -> Surface {
         (h ^ x.to_bits()).wrapping_mul(0x0100_0193)
     });
     let mat = &scene.materials()[inst.material as usize];
-    let sp = mat.shade(p_obj, n_obj, seed);
+    let ng = inst.dir_to_world(n_obj);
+    let sp = mat.shade(p_obj, n_obj, ng.z, seed);
     Surface {
         p,
-        ng: inst.dir_to_world(n_obj),
+        ng,
         ns: inst.dir_to_world(sp.normal),
         albedo: sp.albedo,
         roughness: mat.roughness,
         particle_id: inst.particle_id,
+        fines_cover: sp.fines_cover,
     }
 }
 

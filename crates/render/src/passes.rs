@@ -7,7 +7,7 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use crate::camera::Camera;
-use crate::integrator::hit_normal;
+use crate::integrator::{hit_normal, surface};
 use crate::render::PreparedScene;
 
 /// The passes of one view, row-major from the top-left pixel.
@@ -62,4 +62,27 @@ pub fn render_passes(scene: &PreparedScene, camera: &Camera) -> Passes {
         }
     }
     p
+}
+
+/// A debug pass of the fouling a camera sees: per pixel the weight of the fines texture in the
+/// albedo at the pixel-centre hit (texture mixing of Eq. (5) and dust coating; 0 where the ray
+/// escapes). With the instance pass it gives the share of each stone's visible surface that
+/// reads as fines.
+pub fn fines_cover_pass(scene: &PreparedScene, camera: &Camera) -> Vec<f32> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let rows: Vec<Vec<f32>> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            (0..w)
+                .map(|x| {
+                    let (ray, _) = camera.generate_ray(x as f64, y as f64);
+                    scene
+                        .accel()
+                        .intersect(&ray)
+                        .map_or(0.0, |hit| surface(scene, &hit, &ray).fines_cover)
+                })
+                .collect()
+        })
+        .collect();
+    rows.concat()
 }

@@ -22,6 +22,14 @@ pub enum RockLook {
     Basalt,
     /// Granite: grey with black (biotite) and white (feldspar) grains.
     Granite,
+    /// Dolomite: light buff grey, finely mottled, with a few dark pits.
+    Dolomite,
+    /// Greywacke / trap rock: dark greenish grey, fine grain with pale specks.
+    Greywacke,
+    /// Pink granite: pinkish feldspar with black and white grains.
+    GranitePink,
+    /// Gneiss: grey with darker and lighter bands in a direction of the stone's own.
+    Gneiss,
     /// Brown soil fines.
     FinesSoil,
     /// Grey rock-dust fines (ground ballast).
@@ -87,11 +95,81 @@ impl RockLook {
                     0.5 * smoothstep(0.8, 0.9, n),
                 )
             }
+            RockLook::Dolomite => {
+                let base = Vec3::new(0.46, 0.43, 0.37);
+                let m = fbm(p * 0.8, 3, seed);
+                let pit = smoothstep(0.84, 0.92, noise(p * 4.0, seed ^ 31));
+                mix(
+                    base * (0.8 + 0.4 * m),
+                    Vec3::new(0.22, 0.21, 0.19),
+                    0.7 * pit,
+                )
+            }
+            RockLook::Greywacke => {
+                let base = Vec3::new(0.13, 0.14, 0.13);
+                let m = fbm(p * 1.5, 3, seed);
+                let speck = smoothstep(0.85, 0.93, noise(p * 4.5, seed ^ 13));
+                mix(
+                    base * (0.75 + 0.5 * m),
+                    Vec3::new(0.36, 0.36, 0.33),
+                    0.6 * speck,
+                )
+            }
+            RockLook::GranitePink => {
+                let n = noise(p * 3.5, seed);
+                let n2 = noise(p * 3.5 + Vec3A::splat(17.3), seed ^ 3);
+                let pink = Vec3::new(0.42, 0.29, 0.25) * (0.85 + 0.3 * fbm(p, 2, seed ^ 9));
+                let c = mix(pink, Vec3::new(0.05, 0.05, 0.05), smoothstep(0.2, 0.12, n));
+                mix(c, Vec3::new(0.62, 0.60, 0.57), smoothstep(0.8, 0.88, n2))
+            }
+            RockLook::Gneiss => {
+                let base = Vec3::new(0.27, 0.27, 0.26);
+                let band =
+                    (p.dot(direction(seed ^ 0x9e)) * 2.2 + 3.0 * fbm(p * 0.4, 2, seed ^ 7)).sin();
+                let grain = noise(p * 3.0, seed ^ 21);
+                base * (0.8 + 0.35 * band) * (0.85 + 0.3 * grain)
+            }
             RockLook::FinesSoil => fines(p, seed, Vec3::new(0.20, 0.14, 0.09)),
             RockLook::FinesDust => fines(p, seed, Vec3::new(0.40, 0.38, 0.35)),
             RockLook::FinesClay => fines(p, seed, Vec3::new(0.42, 0.28, 0.16)),
             RockLook::FinesSand => fines(p, seed, Vec3::new(0.55, 0.46, 0.33)),
         }
+    }
+}
+
+impl RockLook {
+    /// The coarse rock looks, in a fixed order.
+    pub const ROCKS: [RockLook; 8] = [
+        RockLook::Limestone,
+        RockLook::Quartzite,
+        RockLook::Basalt,
+        RockLook::Granite,
+        RockLook::Dolomite,
+        RockLook::Greywacke,
+        RockLook::GranitePink,
+        RockLook::Gneiss,
+    ];
+    /// The fines looks, in a fixed order.
+    pub const FINES: [RockLook; 4] = [
+        RockLook::FinesSoil,
+        RockLook::FinesDust,
+        RockLook::FinesClay,
+        RockLook::FinesSand,
+    ];
+
+    /// Mean linear albedo of the look over a fixed set of 2000 points (deterministic): how
+    /// light the look is, for choosing looks that can share a scene.
+    pub fn mean_albedo(self) -> Vec3 {
+        let mut s = Vec3::ZERO;
+        for i in 0..2000 {
+            let p = Vec3A::new(
+                i as f32 * 0.37,
+                (i % 61) as f32 * 0.53,
+                (i % 17) as f32 * 0.71,
+            );
+            s += self.albedo(p, 1 + (i % 7) as u32);
+        }
+        s / 2000.0
     }
 }
 
@@ -126,15 +204,10 @@ mod tests {
         assert!(lime.y > 0.4, "limestone {lime}");
         assert!(basalt.y < 0.12, "basalt {basalt}");
         assert!(quartz.x > 1.8 * quartz.y, "quartzite not red: {quartz}");
-        for l in [
-            RockLook::Granite,
-            RockLook::FinesSoil,
-            RockLook::FinesClay,
-            RockLook::FinesSand,
-            RockLook::FinesDust,
-        ] {
+        for l in RockLook::ROCKS.into_iter().chain(RockLook::FINES) {
             let a = avg(l);
             assert!(a.max_element() < 1.0 && a.min_element() > 0.0, "{l:?} {a}");
+            eprintln!("{l:?}: mean albedo {:.3}", l.mean_albedo());
         }
     }
 
@@ -163,16 +236,7 @@ mod tests {
         // every look at three zooms (from a few pixels per speckle to many speckles per pixel
         // row). An isotropic pattern gives 1 up to sampling noise (about ±0.05 over twelve 96 px images);
         // value-noise speckle, whose cells are axis-aligned squares, gives 1.3 and more.
-        let looks = [
-            RockLook::Limestone,
-            RockLook::Quartzite,
-            RockLook::Basalt,
-            RockLook::Granite,
-            RockLook::FinesSoil,
-            RockLook::FinesDust,
-            RockLook::FinesClay,
-            RockLook::FinesSand,
-        ];
+        let looks = RockLook::ROCKS.into_iter().chain(RockLook::FINES);
         let mut worst = (1.0f64, RockLook::Limestone, 0.0f32);
         let mut report = String::new();
         for look in looks {
@@ -180,8 +244,12 @@ mod tests {
                 // Averaged over twelve stones: a look may have a grain direction of its own
                 // (quartzite bedding), drawn per stone, but no direction tied to the axes.
                 let mut h = vec![0.0; 36];
-                // Quartzite's bands give each small image one direction: more stones average it.
-                let stones = if look == RockLook::Quartzite { 48 } else { 12 };
+                // Banded looks give each small image one direction: more stones average it.
+                let stones = if matches!(look, RockLook::Quartzite | RockLook::Gneiss) {
+                    48
+                } else {
+                    12
+                };
                 for seed in 1..=stones {
                     let img = plane_image(look, 96, pixel, seed);
                     let hs = super::super::isotropy::orientation_histogram(&img, 96, 96, 36);

@@ -13,6 +13,30 @@ pub fn mixing_rate(r: f32, n: f32) -> f32 {
     (r + r * n).clamp(0.0, 1.0)
 }
 
+/// How much of a dust coating a face keeps by its orientation: `up` is the world z of its unit
+/// normal; 1 on horizontal top faces, falling smoothly to 0 at 70° from horizontal (dust slides
+/// off steep faces and never settles under overhangs).
+#[inline]
+pub fn upward_share(up: f32) -> f32 {
+    let t = ((up - 0.35) / 0.6).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Dust coating: with coverage `d` in [0, 1] and the same noise `n` as Eq. (5) (the 2-octave
+/// fbm, about normal with mean 0.5 and standard deviation 0.145), the weight of the fines
+/// texture. Patchy rather than a uniform veil: about the share `d` of the surface where the
+/// noise is highest is covered, with a soft edge. The threshold is the noise's (1 - d)
+/// quantile by a logistic approximation of the normal quantile, so coverage is continuous in d.
+#[inline]
+pub fn dust_cover(d: f32, n: f32) -> f32 {
+    if d <= 0.0 {
+        return 0.0;
+    }
+    let d = d.clamp(0.002, 0.998);
+    let threshold = 0.5 - 0.145 * 0.59 * (d / (1.0 - d)).ln();
+    ((n - threshold) / 0.04 + 0.5).clamp(0.0, 1.0)
+}
+
 /// T = m T_fine + (1 - m) T_coarse.
 #[inline]
 pub fn mix_textures(m: f32, fine: Vec3, coarse: Vec3) -> Vec3 {
@@ -39,5 +63,33 @@ mod tests {
         }
         assert_eq!(mix_textures(1.0, Vec3::ONE, Vec3::ZERO), Vec3::ONE);
         assert_eq!(mix_textures(0.0, Vec3::ONE, Vec3::ZERO), Vec3::ZERO);
+    }
+
+    #[test]
+    fn dust_covers_about_the_requested_share_of_a_top_face_and_nothing_of_a_wall() {
+        use crate::material::noise::fbm;
+        use glam::Vec3A;
+        let noise: Vec<f32> = (0..20_000)
+            .map(|i| {
+                fbm(
+                    Vec3A::new((i % 150) as f32 * 0.21, (i / 150) as f32 * 0.23, 0.5),
+                    2,
+                    3,
+                )
+            })
+            .collect();
+        let share =
+            |d: f32| noise.iter().map(|&n| dust_cover(d, n)).sum::<f32>() / noise.len() as f32;
+        let mut prev = 0.0;
+        for d in [0.05f32, 0.2, 0.4, 0.6, 0.8, 0.95] {
+            let s = share(d);
+            assert!((s - d).abs() < 0.08, "dust {d}: covers {s}");
+            assert!(s > prev, "dust {d}: {s} <= {prev}");
+            prev = s;
+        }
+        assert_eq!(share(0.0), 0.0);
+        assert_eq!(upward_share(1.0), 1.0);
+        assert_eq!(upward_share(0.3), 0.0);
+        assert_eq!(upward_share(-1.0), 0.0);
     }
 }
