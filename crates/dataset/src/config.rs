@@ -31,6 +31,10 @@
 //! pointcloud_points = 3000000
 //! oblique_views = 4
 //!
+//! [appearance]             # all keys: crates/dataset/src/appearance.rs
+//! looks_per_scene = [1, 4]
+//! value_jitter = 0.4
+//!
 //! [outputs]
 //! pointcloud = true
 //! meshes = "world"          # or "compact" (library shape + pose)
