@@ -33,7 +33,7 @@ use crate::config::ConfigError;
 /// max_look_ratio = 1.6    # looks sharing a scene differ in mean luminance by at most this factor
 /// max_chroma_difference = 0.06   # ... and in normalised r, g or b by at most this
 /// value_jitter = 0.4      # std of ln(stone value factor)
-/// hue_jitter = 0.09       # std of the stone's warm-cool and green-magenta tint shifts
+/// hue_jitter = 0.11       # std of the warm-cool tint shift (green-magenta: a third)
 /// grain_jitter = 0.25     # std of ln(stone grain-scale factor)
 /// tile_m = 0.08           # repeat of image looks, metres
 /// depth_gain = 0.8        # mixing rate r_i = r(FI) (1 + depth_gain (burial - 0.5))
@@ -57,7 +57,7 @@ pub struct AppearanceSection {
     pub max_chroma_difference: f64,
     /// Standard deviation of the natural log of a stone's value (brightness) factor.
     pub value_jitter: f64,
-    /// Standard deviation of a stone's tint shifts (warm-cool and green-magenta).
+    /// Standard deviation of a stone's warm-cool tint shift (green-magenta: a third of it).
     pub hue_jitter: f64,
     /// Standard deviation of the natural log of a stone's grain-scale factor.
     pub grain_jitter: f64,
@@ -80,7 +80,7 @@ impl Default for AppearanceSection {
             max_look_ratio: 1.6,
             max_chroma_difference: 0.06,
             value_jitter: 0.4,
-            hue_jitter: 0.09,
+            hue_jitter: 0.11,
             grain_jitter: 0.25,
             tile_m: 0.08,
             depth_gain: 0.8,
@@ -346,8 +346,9 @@ impl StoneLook<'_> {
             }
         };
         let value = (a.value_jitter * zv).exp();
-        // Warm-cool moves red against blue, green-magenta green against both.
-        let (h1, h2) = (a.hue_jitter * zh1, a.hue_jitter * zh2);
+        // Warm-cool (iron-stained brown against blue-grey) moves red against blue; the
+        // green-magenta axis gets a third of the spread: green or purple stones read as paint.
+        let (h1, h2) = (a.hue_jitter * zh1, 0.35 * a.hue_jitter * zh2);
         let tint = [
             (value * (1.0 + h1 - 0.5 * h2)).clamp(0.0, 4.0) as f32,
             (value * (1.0 + h2)).clamp(0.0, 4.0) as f32,
