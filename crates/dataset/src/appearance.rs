@@ -32,8 +32,8 @@ use crate::config::ConfigError;
 /// looks_per_scene = [1, 4]
 /// max_look_ratio = 1.6    # looks sharing a scene differ in mean luminance by at most this factor
 /// max_chroma_difference = 0.06   # ... and in normalised r, g or b by at most this
-/// value_jitter = 0.4      # std of ln(stone value factor)
-/// hue_jitter = 0.11       # std of the warm-cool tint shift (green-magenta: a third)
+/// value_jitter = 0.43     # std of ln(stone value factor)
+/// hue_jitter = 0.15       # std of the warm tint shift (cool side: a third; green-magenta: a fifth)
 /// grain_jitter = 0.25     # std of ln(stone grain-scale factor)
 /// tile_m = 0.08           # repeat of image looks, metres
 /// depth_gain = 0.8        # mixing rate r_i = r(FI) (1 + depth_gain (burial - 0.5))
@@ -57,7 +57,8 @@ pub struct AppearanceSection {
     pub max_chroma_difference: f64,
     /// Standard deviation of the natural log of a stone's value (brightness) factor.
     pub value_jitter: f64,
-    /// Standard deviation of a stone's warm-cool tint shift (green-magenta: a third of it).
+    /// Standard deviation of a stone's warm tint shift (its cool side a third of it, the
+    /// green-magenta axis a fifth).
     pub hue_jitter: f64,
     /// Standard deviation of the natural log of a stone's grain-scale factor.
     pub grain_jitter: f64,
@@ -79,8 +80,8 @@ impl Default for AppearanceSection {
             looks_per_scene: [1, 4],
             max_look_ratio: 1.6,
             max_chroma_difference: 0.06,
-            value_jitter: 0.4,
-            hue_jitter: 0.11,
+            value_jitter: 0.43,
+            hue_jitter: 0.15,
             grain_jitter: 0.25,
             tile_m: 0.08,
             depth_gain: 0.8,
@@ -346,12 +347,16 @@ impl StoneLook<'_> {
             }
         };
         let value = (a.value_jitter * zv).exp();
-        // Warm-cool (iron-stained brown against blue-grey) moves red against blue; the
-        // green-magenta axis gets a third of the spread: green or purple stones read as paint.
-        let (h1, h2) = (a.hue_jitter * zh1, 0.35 * a.hue_jitter * zh2);
+        // Real ballast runs from neutral grey to warm (iron-stained) grey-brown, seldom to
+        // blue: the warm side of the warm-cool shift gets its full spread and moves toward
+        // brown (red up, green a little, blue down), the cool side a third of it. The
+        // green-magenta axis gets a fifth: green, teal or purple stones read as paint.
+        let w = a.hue_jitter * zh1;
+        let h1 = if w < 0.0 { w / 3.0 } else { w };
+        let h2 = 0.2 * a.hue_jitter * zh2;
         let tint = [
             (value * (1.0 + h1 - 0.5 * h2)).clamp(0.0, 4.0) as f32,
-            (value * (1.0 + h2)).clamp(0.0, 4.0) as f32,
+            (value * (1.0 + 0.3 * h1 + h2)).clamp(0.0, 4.0) as f32,
             (value * (1.0 - h1 - 0.5 * h2)).clamp(0.0, 4.0) as f32,
         ];
         let base = Material::default();

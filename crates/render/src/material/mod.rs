@@ -239,7 +239,7 @@ impl PreparedMaterial {
                     bump: m.bump,
                     inv_feature: 1.0 / m.feature_size,
                     tint: Vec3::from(m.tint),
-                    coat_tint: Vec3::from(m.tint.map(f32::sqrt)),
+                    coat_tint: Vec3::from(m.tint.map(|t| t.powf(0.75))),
                     dust: m.dust,
                     wet: m.wet,
                 })
@@ -261,10 +261,18 @@ impl PreparedMaterial {
         let coarse = self.coarse.albedo(q, n, self.inv_feature, seed) * self.tint;
         let dust = self.dust * texture_mixing::upward_share(up);
         let (albedo, fines_cover) = if self.mix_r > 0.0 || dust > 0.0 {
-            let noise = noise::fbm(q * (0.5 * self.inv_feature), 2, seed ^ 0xf1e5);
-            let m = texture_mixing::mixing_rate(self.mix_r, noise)
-                .max(texture_mixing::dust_cover(dust, noise));
-            // The coating takes half the stone's tint (in log terms): rock flour of the stone
+            let field = noise::fbm(q * (0.5 * self.inv_feature), 2, seed ^ 0xf1e5);
+            let mut m = texture_mixing::mixing_rate(self.mix_r, field);
+            if dust > 0.0 {
+                // The dust's coverage field: the low-frequency field of Eq. (5) roughened by a
+                // fine speckle (grains of rock flour), so the coating thins out in grains.
+                let speck = noise::noise(q * (5.0 * self.inv_feature), seed ^ 0xd057);
+                m = m.max(texture_mixing::dust_cover(
+                    dust,
+                    field + 0.3 * (speck - 0.5),
+                ));
+            }
+            // The coating takes three quarters of the stone's tint (in log terms): rock flour of the stone
             // itself and its moisture make the dust on one stone lighter or darker than on the
             // next, so fouled stones still differ from each other as real ones do.
             let fine = self.fine.albedo(q, n, self.inv_feature, seed ^ 0x5a5a) * self.coat_tint;

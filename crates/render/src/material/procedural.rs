@@ -24,11 +24,11 @@ pub enum RockLook {
     Granite,
     /// Dolomite: light buff grey, finely mottled, with a few dark pits.
     Dolomite,
-    /// Greywacke / trap rock: dark greenish grey, fine grain with pale specks.
+    /// Greywacke / trap rock: dark grey, fine grain with pale specks.
     Greywacke,
     /// Pink granite: pinkish feldspar with black and white grains.
     GranitePink,
-    /// Gneiss: grey with darker and lighter bands in a direction of the stone's own.
+    /// Gneiss: grey with faint darker and lighter foliation in a direction of the stone's own.
     Gneiss,
     /// Brown soil fines.
     FinesSoil,
@@ -106,7 +106,7 @@ impl RockLook {
                 )
             }
             RockLook::Greywacke => {
-                let base = Vec3::new(0.13, 0.14, 0.13);
+                let base = Vec3::new(0.135, 0.135, 0.13);
                 let m = fbm(p * 1.5, 3, seed);
                 let speck = smoothstep(0.85, 0.93, noise(p * 4.5, seed ^ 13));
                 mix(
@@ -127,7 +127,8 @@ impl RockLook {
                 let band =
                     (p.dot(direction(seed ^ 0x9e)) * 2.2 + 3.0 * fbm(p * 0.4, 2, seed ^ 7)).sin();
                 let grain = noise(p * 3.0, seed ^ 21);
-                base * (0.8 + 0.35 * band) * (0.85 + 0.3 * grain)
+                // Subtle foliation: a slight lightness swing, mostly carried by the grain.
+                base * (0.93 + 0.1 * band) * (0.82 + 0.36 * grain)
             }
             RockLook::FinesSoil => fines(p, seed, Vec3::new(0.20, 0.14, 0.09)),
             RockLook::FinesDust => fines(p, seed, Vec3::new(0.40, 0.38, 0.35)),

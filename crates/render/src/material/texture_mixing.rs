@@ -22,11 +22,14 @@ pub fn upward_share(up: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// Dust coating: with coverage `d` in [0, 1] and the same noise `n` as Eq. (5) (the 2-octave
-/// fbm, about normal with mean 0.5 and standard deviation 0.145), the weight of the fines
-/// texture. Patchy rather than a uniform veil: about the share `d` of the surface where the
-/// noise is highest is covered, with a soft edge. The threshold is the noise's (1 - d)
-/// quantile by a logistic approximation of the normal quantile, so coverage is continuous in d.
+/// Dust coating: with coverage `d` in [0, 1] and a coverage field `n` (the 2-octave fbm of
+/// Eq. (5), about normal with mean 0.5 and standard deviation 0.145, plus a fine speckle),
+/// the weight of the fines texture. A veil rather than blobs: about the share `d` of the
+/// surface where the field is highest is covered, through a smoothstep over a wide band (so
+/// sparse dust thins out into grains instead of ending at an edge), and at partial opacity
+/// that grows with `d` (thin dust lets the rock show through). The threshold is the field's
+/// (1 - d) quantile by a logistic approximation of the normal quantile, so coverage is
+/// continuous in d.
 #[inline]
 pub fn dust_cover(d: f32, n: f32) -> f32 {
     if d <= 0.0 {
@@ -34,7 +37,14 @@ pub fn dust_cover(d: f32, n: f32) -> f32 {
     }
     let d = d.clamp(0.002, 0.998);
     let threshold = 0.5 - 0.145 * 0.59 * (d / (1.0 - d)).ln();
-    ((n - threshold) / 0.04 + 0.5).clamp(0.0, 1.0)
+    let t = ((n - threshold) / 0.24 + 0.5).clamp(0.0, 1.0);
+    dust_opacity(d) * t * t * (3.0 - 2.0 * t)
+}
+
+/// Largest weight of the dust coating for coverage `d`: thin where sparse.
+#[inline]
+pub fn dust_opacity(d: f32) -> f32 {
+    0.5 + 0.4 * d.clamp(0.0, 1.0)
 }
 
 /// T = m T_fine + (1 - m) T_coarse.
@@ -83,7 +93,8 @@ mod tests {
         let mut prev = 0.0;
         for d in [0.05f32, 0.2, 0.4, 0.6, 0.8, 0.95] {
             let s = share(d);
-            assert!((s - d).abs() < 0.08, "dust {d}: covers {s}");
+            let want = d * dust_opacity(d);
+            assert!((s - want).abs() < 0.08, "dust {d}: covers {s}, want {want}");
             assert!(s > prev, "dust {d}: {s} <= {prev}");
             prev = s;
         }
