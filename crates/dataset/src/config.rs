@@ -31,6 +31,10 @@
 //! pointcloud_points = 3000000
 //! oblique_views = 4
 //!
+//! [appearance]             # all keys: crates/dataset/src/appearance.rs
+//! looks_per_scene = [1, 4]
+//! value_jitter = 0.4
+//!
 //! [outputs]
 //! pointcloud = true
 //! meshes = "world"          # or "compact" (library shape + pose)
@@ -95,6 +99,8 @@ pub struct Config {
     pub annotate: AnnotateSection,
     /// Which optional outputs to write.
     pub outputs: OutputsSection,
+    /// Looks of stones and fines, per-stone variation, fouling on the surface.
+    pub appearance: crate::appearance::AppearanceSection,
 }
 
 impl Default for Config {
@@ -111,6 +117,7 @@ impl Default for Config {
             render: RenderSection::default(),
             annotate: AnnotateSection::default(),
             outputs: OutputsSection::default(),
+            appearance: Default::default(),
         }
     }
 }
@@ -437,6 +444,7 @@ impl Config {
                 "must be in 0..1",
             ));
         }
+        self.appearance.validate()?;
         if !matches!(self.outputs.meshes.as_str(), "world" | "compact") {
             return Err(bad(
                 "outputs.meshes",
