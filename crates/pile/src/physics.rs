@@ -167,14 +167,15 @@ pub(crate) fn simulate(
     ip.length_unit = (s.length_unit * k) as f32;
     ip.num_solver_iterations = s.solver_iterations;
     // Tuned on dense piles (1,400 stones, render-mesh penetration measured): stiffer contacts
-    // than the default 30 Hz (a heavy pile squeezes soft contacts by millimetres; 200 / 400 Hz
+    // than the default 30 Hz (a heavy pile squeezes soft contacts by millimetres; 200 / 300 Hz
     // rather than 100 / 200 since the Qhull-built library, whose dense pile left one small
-    // stone 5 mm deep before relaxation at the softer setting), a wider
+    // stone 5 mm deep before relaxation at the softer setting; at 400 Hz against resting
+    // stones a seed-11 dense pile kept one stone rocking past the step cap), a wider
     // speculative margin (0.3 length units: falling stones no longer meet their neighbours
     // already deep inside them), and a faster allowed correction so the final relaxation
     // separates what still overlaps.
     ip.contact_softness.natural_frequency = 200.0;
-    ip.static_contact_softness.natural_frequency = 400.0;
+    ip.static_contact_softness.natural_frequency = 300.0;
     ip.normalized_prediction_distance = 0.3;
     ip.normalized_max_corrective_velocity = 20.0;
     let gk = G * k;
