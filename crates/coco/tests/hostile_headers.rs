@@ -8,12 +8,10 @@ use ballast_coco::eval::{evaluate, Params};
 use ballast_coco::types::load_results;
 use ballast_coco::via::{from_via, ViaOptions};
 use ballast_coco::Dataset;
-use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_core::alloc_probe::{assert_refused_fast, PeakAlloc};
 
 #[global_allocator]
 static ALLOC: PeakAlloc = PeakAlloc;
-
-const MAX_BYTES: usize = 100 << 20;
 
 fn crc32(bytes: &[u8]) -> u32 {
     let mut c = !0u32;
@@ -82,21 +80,7 @@ fn check<T: std::fmt::Debug, E: std::fmt::Display>(
     f: impl FnOnce() -> Result<T, E>,
     expect_in_msg: &[&str],
 ) {
-    let (res, cost) = measure(f);
-    let msg = res.expect_err(what).to_string();
-    for e in expect_in_msg {
-        assert!(msg.contains(e), "{what}: message does not say '{e}': {msg}");
-    }
-    assert!(
-        cost.time.as_secs_f64() < 1.0,
-        "{what}: took {:?}",
-        cost.time
-    );
-    assert!(
-        cost.peak_bytes < MAX_BYTES,
-        "{what}: peak {} bytes",
-        cost.peak_bytes
-    );
+    assert_refused_fast(what, f, expect_in_msg);
 }
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> std::path::PathBuf {

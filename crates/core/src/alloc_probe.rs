@@ -73,3 +73,33 @@ pub fn measure<T>(f: impl FnOnce() -> T) -> (T, Cost) {
     let peak_bytes = PEAK.load(Ordering::Relaxed).saturating_sub(base);
     (out, Cost { time, peak_bytes })
 }
+
+/// What every hostile-input test promises of a reader: `f` fails, its message contains each of
+/// `expect`, and it gives up in under a second and under 100 MB (the bytes are measured only
+/// where [`PeakAlloc`] is the global allocator). Panics naming `what` otherwise; returns the
+/// message.
+pub fn assert_refused_fast<T, E: std::fmt::Display>(
+    what: &str,
+    f: impl FnOnce() -> Result<T, E>,
+    expect: &[&str],
+) -> String {
+    let (res, cost) = measure(f);
+    let Err(e) = res else {
+        panic!("{what}: accepted");
+    };
+    let msg = e.to_string();
+    for x in expect {
+        assert!(msg.contains(x), "{what}: message does not say '{x}': {msg}");
+    }
+    assert!(
+        cost.time.as_secs_f64() < 1.0,
+        "{what}: took {:?}",
+        cost.time
+    );
+    assert!(
+        cost.peak_bytes < 100 << 20,
+        "{what}: peak {} bytes",
+        cost.peak_bytes
+    );
+    msg
+}

@@ -4,33 +4,14 @@
 
 use std::path::Path;
 
-use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_core::alloc_probe::{assert_refused_fast, PeakAlloc};
 use ballast_dataset::config::Config;
 
 #[global_allocator]
 static ALLOC: PeakAlloc = PeakAlloc;
 
-const MAX_BYTES: usize = 100 << 20;
-
 fn check<T, E: std::fmt::Display>(what: &str, f: impl FnOnce() -> Result<T, E>, expect: &[&str]) {
-    let (res, cost) = measure(f);
-    let Err(e) = res else {
-        panic!("{what}: accepted");
-    };
-    let msg = e.to_string();
-    for x in expect {
-        assert!(msg.contains(x), "{what}: message does not say '{x}': {msg}");
-    }
-    assert!(
-        cost.time.as_secs_f64() < 1.0,
-        "{what}: took {:?}",
-        cost.time
-    );
-    assert!(
-        cost.peak_bytes < MAX_BYTES,
-        "{what}: peak {} bytes",
-        cost.peak_bytes
-    );
+    assert_refused_fast(what, f, expect);
 }
 
 // One test, so the process-wide allocation counters see one reader at a time.

@@ -3,37 +3,16 @@
 //! ones that cost work: a sieve list far longer than any sieve stack, mismatched list
 //! lengths in a large file, and arrays nested deep enough to exhaust a recursive parser.
 
-use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_core::alloc_probe::{assert_refused_fast, PeakAlloc};
 use ballast_grading::spec::from_file;
 
 #[global_allocator]
 static ALLOC: PeakAlloc = PeakAlloc;
 
-const MAX_BYTES: usize = 100 << 20;
-
 fn refuse(dir: &std::path::Path, name: &str, text: &str, expect: &str) {
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
-    let (res, cost) = measure(|| from_file(&path));
-    let msg = res.expect_err(name).to_string();
-    assert!(
-        msg.contains(name),
-        "{name}: message does not name the file: {msg}"
-    );
-    assert!(
-        msg.contains(expect),
-        "{name}: message does not say '{expect}': {msg}"
-    );
-    assert!(
-        cost.time.as_secs_f64() < 1.0,
-        "{name}: took {:?}",
-        cost.time
-    );
-    assert!(
-        cost.peak_bytes < MAX_BYTES,
-        "{name}: peak {} bytes",
-        cost.peak_bytes
-    );
+    assert_refused_fast(name, || from_file(&path), &[name, expect]);
 }
 
 // One test, so the process-wide allocation counters see one reader at a time.

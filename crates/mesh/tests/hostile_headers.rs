@@ -2,37 +2,20 @@
 //! with an error naming the file and the claim (issue 17: a stranger's file must not cost a
 //! 50 GB allocation or an hour).
 
-use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_core::alloc_probe::{assert_refused_fast, PeakAlloc};
 use ballast_core::Unit;
 
 #[global_allocator]
 static ALLOC: PeakAlloc = PeakAlloc;
 
-const MAX_BYTES: usize = 100 << 20;
-
 fn refuse(name: &str, bytes: &[u8], expect_in_msg: &str) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join(name);
     std::fs::write(&path, bytes).unwrap();
-    let (res, cost) = measure(|| ballast_mesh::read(&path, Unit::M));
-    let msg = res.expect_err(name).to_string();
-    assert!(
-        msg.contains(name),
-        "{name}: message does not name the file: {msg}"
-    );
-    assert!(
-        msg.contains(expect_in_msg),
-        "{name}: message does not say '{expect_in_msg}': {msg}"
-    );
-    assert!(
-        cost.time.as_secs_f64() < 1.0,
-        "{name}: took {:?}",
-        cost.time
-    );
-    assert!(
-        cost.peak_bytes < MAX_BYTES,
-        "{name}: peak {} bytes",
-        cost.peak_bytes
+    assert_refused_fast(
+        name,
+        || ballast_mesh::read(&path, Unit::M),
+        &[name, expect_in_msg],
     );
 }
 

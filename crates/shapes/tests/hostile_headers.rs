@@ -1,7 +1,7 @@
 //! A library folder from a stranger whose mesh header claims far more vertices than the file
 //! holds fails fast, in little memory, naming the mesh file and the claim (issue 17).
 
-use ballast_core::alloc_probe::{measure, PeakAlloc};
+use ballast_core::alloc_probe::{assert_refused_fast, PeakAlloc};
 use ballast_shapes::Library;
 
 #[global_allocator]
@@ -20,14 +20,10 @@ fn library_mesh_claiming_a_billion_vertices_fails_fast_and_small() {
          property double y\nproperty double z\nend_header\n\x01\x02\x03",
     )
     .unwrap();
-    let (res, cost) = measure(|| Library::load(dir.path()));
-    let msg = res.expect_err("library with a lying mesh").to_string();
-    assert!(msg.contains(&format!("{name}.ply")), "{msg}");
-    assert!(msg.contains("1000000000 'vertex'"), "{msg}");
-    assert!(cost.time.as_secs_f64() < 1.0, "took {:?}", cost.time);
-    assert!(
-        cost.peak_bytes < 100 << 20,
-        "peak {} bytes",
-        cost.peak_bytes
+    let file = format!("{name}.ply");
+    assert_refused_fast(
+        "library with a lying mesh",
+        || Library::load(dir.path()),
+        &[&file, "1000000000 'vertex'"],
     );
 }
