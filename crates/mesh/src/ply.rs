@@ -112,7 +112,9 @@ fn check_counts(bytes: &[u8]) -> Result<(), String> {
     }
     let mut need: u64 = 0;
     for &(name, count, size) in &elements {
-        let each = if binary { size } else { 2 };
+        // An element without properties holds no bytes, but the parser still builds a record
+        // for each one claimed (fuzz: 2e9 empty vertices in a 110-byte file took 3 GB).
+        let each = if binary { size.max(1) } else { 2 };
         need = need.saturating_add(count.saturating_mul(each));
         if need > body {
             return Err(format!(

@@ -50,6 +50,12 @@ fn headers_claiming_a_billion_elements_fail_fast_and_small() {
     let mut stl = vec![0u8; 80];
     stl.extend_from_slice(&1_000_000_000u32.to_le_bytes());
     stl.extend_from_slice(&[0; 50]);
+    // Found by fuzzing: elements without properties take no bytes, yet each is a record.
+    refuse(
+        "empty_elements.ply",
+        b"ply\nformat binary_big_endian 1.0\nelement vertex 2130238821\nend_header\n\0\0\x01\0",
+        "2130238821 'vertex'",
+    );
     refuse("huge.stl", &stl, "claims 1000000000 triangles");
 
     // A binary STL whose header starts with "solid " is still refused by its count.
