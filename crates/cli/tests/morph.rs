@@ -14,12 +14,16 @@ fn scan(name: &str) -> PathBuf {
         .join(name)
 }
 
-#[test]
-fn morph_json_reports_scan_volume_and_area_in_millimetres() {
+/// The two shipped scans.
+fn scans() -> [PathBuf; 2] {
+    [scan("Ballast_1.obj"), scan("Ballast_41.obj")]
+}
+
+/// `morph --json --unit mm` of both scans, parsed.
+fn morph_json_of_scans() -> serde_json::Value {
     let out = bin()
         .args(["morph", "--json", "--unit", "mm"])
-        .arg(scan("Ballast_1.obj"))
-        .arg(scan("Ballast_41.obj"))
+        .args(scans())
         .output()
         .unwrap();
     assert!(
@@ -27,7 +31,12 @@ fn morph_json_reports_scan_volume_and_area_in_millimetres() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn morph_json_reports_scan_volume_and_area_in_millimetres() {
+    let v = morph_json_of_scans();
     let rows = v.as_array().unwrap();
     assert_eq!(rows.len(), 2);
     let m = &rows[0]["morphology"];
@@ -102,18 +111,8 @@ fn morph_of_the_scans_agrees_with_trimesh_within_1e_6() {
     let Some(py) = ballast_core::interop::python("trimesh morphology cross-check") else {
         return;
     };
-    let files = [scan("Ballast_1.obj"), scan("Ballast_41.obj")];
-    let out = bin()
-        .args(["morph", "--json", "--unit", "mm"])
-        .args(&files)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let ours: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let files = scans();
+    let ours = morph_json_of_scans();
     let script = "import json, sys, trimesh\n\
                   rows = []\n\
                   for f in sys.argv[1:]:\n    \
