@@ -6,6 +6,7 @@
 #
 #   fuzz/run.sh 30                 # what .ci/run does
 #   fuzz/run.sh 600 obj ply        # longer runs of some targets
+#   FUZZ_NICE=5 fuzz/run.sh 660    # a long campaign with a fairer CPU share
 #
 # New inputs go to target/fuzz-corpus/<target>/ (the committed fuzz/corpus/ is only read);
 # `fuzz/run.sh --merge` folds them, minimised, back into fuzz/corpus/.
@@ -20,6 +21,8 @@ fi
 secs="${1:-30}"
 shift || true
 parallel="${FUZZ_PARALLEL:-2}"
+# Long campaigns beside other work may want a fairer share of the CPU than nice 19 gives.
+niceness="${FUZZ_NICE:-19}"
 
 if ! cargo +nightly --version >/dev/null 2>&1; then
   echo "fuzz: skipped (no nightly toolchain; rustup toolchain install nightly to run the fuzz targets)"
@@ -63,7 +66,7 @@ run_one() {
     return
   fi
   local log="target/fuzz-logs/$t.log"
-  if nice -n 19 "$bin/$t" "target/fuzz-corpus/$t" "fuzz/corpus/$t" -max_total_time="$secs" \
+  if nice -n "$niceness" "$bin/$t" "target/fuzz-corpus/$t" "fuzz/corpus/$t" -max_total_time="$secs" \
     -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 \
     -artifact_prefix="target/fuzz-artifacts/$t/" >"$log" 2>&1; then
     echo "fuzz $t: ok, $(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$') executions," \
