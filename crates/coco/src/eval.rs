@@ -26,7 +26,8 @@
 //! Where pycocotools would crash on input (a gt without `area`), we compute the value (mask
 //! pixel count, or box w*h for `bbox`).
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::collections::{BTreeSet, HashMap};
 
@@ -82,7 +83,9 @@ impl Params {
 fn linspace(start: f64, stop: f64, num: usize) -> Vec<f64> {
     let step = (stop - start) / (num - 1) as f64;
     let mut v: Vec<f64> = (0..num).map(|i| i as f64 * step + start).collect();
-    v[num - 1] = stop;
+    if let Some(last) = v.last_mut() {
+        *last = stop;
+    }
     v
 }
 
@@ -152,6 +155,11 @@ struct EvalImg {
 
 /// Evaluates detections `dts` (from a results file named `dt_name`, for messages) against the
 /// ground truth `gt` (from `gt_name`).
+// pycocotools' loops, kept index for index so the port can be read beside `cocoeval.py`:
+// every index runs over a vector built here with that length (detections per image and
+// category, ground truths, thresholds, the flat precision / recall tables), never over a
+// number read from a file.
+#[allow(clippy::indexing_slicing)]
 pub fn evaluate(
     gt: &Dataset,
     gt_name: &str,

@@ -5,7 +5,8 @@
 //! grey TIFF (unsigned integer samples), and 8-bit RGB / RGBA PNG or TIFF, where the id is
 //! R + 256 G + 65536 B (alpha ignored; 32 bits per pixel for RGBA).
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -280,8 +281,8 @@ pub fn label_map_of_image(ds: &Dataset, image_id: u64) -> Result<LabelMap, CocoE
             .and_then(|v| v.as_u64())
             .unwrap_or(k as u64 + 1) as u32;
         for (p, &m) in seg.to_rle(w, h)?.to_mask().iter().enumerate() {
-            if m != 0 {
-                ids[p] = label;
+            if let (1.., Some(id)) = (m, ids.get_mut(p)) {
+                *id = label;
             }
         }
     }

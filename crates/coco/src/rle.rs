@@ -8,7 +8,8 @@
 //! ASCII, where counts from index 3 on are stored as the difference to the count two places
 //! earlier (pycocotools' `i > 2` rule, not `i >= 2`).
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use crate::CocoError;
 
@@ -33,7 +34,7 @@ impl Rle {
         let mut run = 0u32;
         for x in 0..wu {
             for y in 0..hu {
-                let v = mask[y * wu + x] != 0;
+                let v = mask.get(y * wu + x).is_some_and(|&m| m != 0);
                 if v != prev {
                     counts.push(run);
                     run = 0;
@@ -85,7 +86,9 @@ impl Rle {
             if i % 2 == 1 {
                 for p in pos..(pos + c as usize).min(wu * hu) {
                     let (x, y) = (p / hu, p % hu);
-                    out[y * wu + x] = 1;
+                    if let Some(o) = out.get_mut(y * wu + x) {
+                        *o = 1;
+                    }
                 }
             }
             pos += c as usize;
@@ -114,7 +117,7 @@ impl Rle {
         for (i, &c) in self.counts.iter().enumerate() {
             let mut x = c as i64;
             if i > 2 {
-                x -= self.counts[i - 2] as i64;
+                x -= self.counts.get(i - 2).copied().unwrap_or(0) as i64;
             }
             loop {
                 let mut ch = (x & 0x1f) as u8;
@@ -141,8 +144,7 @@ impl Rle {
         while p < bytes.len() {
             let mut x: i64 = 0;
             let mut k = 0u32;
-            loop {
-                let b = bytes[p];
+            while let Some(&b) = bytes.get(p) {
                 if !(48..=111).contains(&b) {
                     return Err(CocoError::Rle(format!(
                         "byte {p} of the counts string is {:?}, outside the RLE alphabet '0'..'o'",
@@ -168,7 +170,7 @@ impl Rle {
             }
             let m = counts.len();
             if m > 2 {
-                x += counts[m - 2] as i64;
+                x += counts.get(m - 2).copied().unwrap_or(0) as i64;
             }
             if !(0..=u32::MAX as i64).contains(&x) {
                 return Err(CocoError::Rle(format!("count {m} decodes to {x}")));
@@ -208,8 +210,9 @@ impl Rle {
         // pycocotools walks the first and last pixel of every foreground run; a zero-length
         // run (only in non-canonical strings) has neither, and its "last pixel" would be
         // cc - 1 before its start (an unsigned wrap in C), so it is skipped.
-        for pair in self.counts[..m].chunks_exact(2) {
-            let (bg, fg) = (pair[0] as u64, pair[1] as u64);
+        for pair in self.counts.chunks_exact(2) {
+            let &[bg, fg] = pair else { continue };
+            let (bg, fg) = (bg as u64, fg as u64);
             let start = cc + bg;
             cc = start + fg;
             if fg == 0 {
@@ -245,7 +248,7 @@ impl Rle {
     pub fn merge(rles: &[Rle], intersect: bool) -> Option<Rle> {
         let first = rles.first()?;
         let mut acc = first.clone();
-        for b in &rles[1..] {
+        for b in rles.iter().skip(1) {
             if b.h != acc.h || b.w != acc.w {
                 return None;
             }
@@ -258,6 +261,9 @@ impl Rle {
     /// pycocotools' `rleFrPoly`: the outline is walked on a 5x upsampled grid, the points where
     /// it crosses a pixel-centre column are kept, and the mask is filled between them by the
     /// alternating-run property of column-major RLE (even-odd rule).
+    // Every index is bounded by a vector this function built itself: `x`, `y` have `k + 1`
+    // entries for `j + 1 <= k`, `u` and `v` grow together, `a` holds at least `h * w`.
+    #[allow(clippy::indexing_slicing)]
     pub fn from_polygon(xy: &[f64], h: u32, w: u32) -> Rle {
         let k = xy.len() / 2;
         let scale = 5.0f64;
@@ -385,13 +391,13 @@ impl Rle {
             let len = if boxes {
                 2.0 * (p.get(2).map_or(0.0, |v| v.abs()) + p.get(3).map_or(0.0, |v| v.abs()))
             } else {
-                let k = p.len() / 2;
-                (0..k)
-                    .map(|j| {
-                        let n = (j + 1) % k;
-                        let dx = (p[2 * n] - p[2 * j]).abs();
-                        let dy = (p[2 * n + 1] - p[2 * j + 1]).abs();
-                        dx.max(dy)
+                let pts: Vec<&[f64]> = p.chunks_exact(2).collect();
+                let next = pts.iter().cycle().skip(1);
+                pts.iter()
+                    .zip(next)
+                    .map(|(a, b)| match (a, b) {
+                        (&[ax, ay], &[bx, by]) => (bx - ax).abs().max((by - ay).abs()),
+                        _ => 0.0,
                     })
                     .sum()
             };
@@ -460,15 +466,15 @@ fn merge_two(a: &Rle, b: &Rle, intersect: bool) -> Rle {
         cc += c;
         let mut ct = 0u64;
         ca -= c;
-        if ca == 0 && ia < a.counts.len() {
-            ca = a.counts[ia];
+        if let (0, Some(&n)) = (ca, a.counts.get(ia)) {
+            ca = n;
             ia += 1;
             va = !va;
         }
         ct += ca as u64;
         cb -= c;
-        if cb == 0 && ib < b.counts.len() {
-            cb = b.counts[ib];
+        if let (0, Some(&n)) = (cb, b.counts.get(ib)) {
+            cb = n;
             ib += 1;
             vb = !vb;
         }
@@ -511,15 +517,15 @@ pub fn rle_iou(dt: &Rle, gt: &Rle, crowd: bool) -> Option<f64> {
         }
         let mut ct = 0u64;
         ca -= c;
-        if ca == 0 && ia < dt.counts.len() {
-            ca = dt.counts[ia];
+        if let (0, Some(&n)) = (ca, dt.counts.get(ia)) {
+            ca = n;
             ia += 1;
             va = !va;
         }
         ct += ca as u64;
         cb -= c;
-        if cb == 0 && ib < gt.counts.len() {
-            cb = gt.counts[ib];
+        if let (0, Some(&n)) = (cb, gt.counts.get(ib)) {
+            cb = n;
             ib += 1;
             vb = !vb;
         }

@@ -2,7 +2,8 @@
 //! or ballast's own per-annotation extras (`particle_id`, `scene`, `size_mm`,
 //! `visible_fraction`), survive a load / save round trip.
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::io::{BufReader, BufWriter, Write};
 use std::path::Path;

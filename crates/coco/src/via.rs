@@ -9,7 +9,8 @@
 //! pycocotools uses for boxes. Masks are those polygons rasterised exactly as pycocotools'
 //! `frPyObjects` does; `area` is the mask pixel count and `bbox` the mask's box.
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -24,9 +25,9 @@ use crate::CocoError;
 /// Vertices of the polygon that stands for a VIA circle or ellipse.
 pub const ELLIPSE_VERTICES: usize = 64;
 
-/// A region read but not yet numbered: image index, category name, mask, polygon if kept,
+/// A region read but not yet numbered: image id, category name, mask, polygon if kept,
 /// extra fields.
-type Pending = (usize, String, Rle, Option<Vec<f64>>, Map<String, Value>);
+type Pending = (u64, String, Rle, Option<Vec<f64>>, Map<String, Value>);
 
 /// Options of the VIA import.
 #[derive(Debug, Clone, Default)]
@@ -126,8 +127,7 @@ pub fn from_via(
             path: path.display().to_string(),
             msg: e.to_string(),
         })?;
-        let img_index = ds.images.len();
-        let img_id = img_index as u64 + 1;
+        let img_id = ds.images.len() as u64 + 1;
         ds.images.push(Image {
             id: img_id,
             file_name: relative_file_name(&path, out_dir),
@@ -220,13 +220,13 @@ pub fn from_via(
                                 .filter(|(_, v)| v.as_bool() == Some(true))
                                 .map(|(k, _)| k)
                                 .collect();
-                            if on.len() != 1 {
+                            let [one] = on.as_slice() else {
                                 return Err(at(format!(
                                     "attribute '{attr}' has {} checked options, need exactly 1",
                                     on.len()
                                 )));
-                            }
-                            on[0].clone()
+                            };
+                            (*one).clone()
                         }
                         _ => {
                             return Err(at(format!(
@@ -241,13 +241,7 @@ pub fn from_via(
                 .map_err(|e| at(e.to_string()))?;
             let mut extra = Map::new();
             extra.insert("via_shape".into(), Value::String(shape.to_string()));
-            pending.push((
-                img_index,
-                cat,
-                rle,
-                opts.keep_polygons.then_some(poly),
-                extra,
-            ));
+            pending.push((img_id, cat, rle, opts.keep_polygons.then_some(poly), extra));
         }
     }
     // Categories by name, ids 1.. in name order (deterministic, never 0).
@@ -260,15 +254,16 @@ pub fn from_via(
             extra: Map::new(),
         });
     }
-    for (n, (img_index, cat, rle, poly, extra)) in pending.into_iter().enumerate() {
+    for (n, (image_id, cat, rle, poly, extra)) in pending.into_iter().enumerate() {
         let seg = match poly {
             Some(p) => Segmentation::Polygons(vec![p]),
             None => Segmentation::from_rle(&rle),
         };
         ds.annotations.push(Annotation {
             id: n as u64 + 1,
-            image_id: ds.images[img_index].id,
-            category_id: cats[&cat],
+            image_id,
+            // Every pending region's category was entered in `cats` beside it.
+            category_id: cats.get(&cat).copied().unwrap_or_default(),
             segmentation: Some(seg),
             area: Some(rle.area() as f64),
             bbox: Some(rle.bbox()),

@@ -17,7 +17,8 @@
 //! fines_talbot_exponent = 0.5       # optional; fines P = (d / 9.5 mm)^n
 //! ```
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::fmt;
 use std::path::Path;

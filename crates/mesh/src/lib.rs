@@ -6,7 +6,9 @@
 //! outward) and refuse what stays open or non-manifold. [`read`] is the same without repair.
 
 #![warn(missing_docs)]
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing; the few
+// places that index data already validated say so with a scoped `allow` and the invariant.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 pub mod obj;
 pub mod ply;
@@ -169,6 +171,19 @@ pub fn write(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
 
 pub(crate) use vec3::{cross, dot, norm, sub};
 
+/// The triangles of a fan over polygon `poly` (its first vertex joined to each edge of the
+/// rest), as OBJ and PLY faces with more than three corners are split; none for fewer.
+pub(crate) fn fan(poly: &[u32]) -> impl Iterator<Item = [u32; 3]> + '_ {
+    let first = poly.first().copied().unwrap_or_default();
+    poly.get(1..).unwrap_or_default().windows(2).map(move |w| {
+        [
+            first,
+            w.first().copied().unwrap_or_default(),
+            w.last().copied().unwrap_or_default(),
+        ]
+    })
+}
+
 impl TriMesh {
     /// A mesh from its parts.
     pub fn new(vertices: Vec<[f64; 3]>, triangles: Vec<[u32; 3]>) -> Self {
@@ -179,6 +194,10 @@ impl TriMesh {
     }
 
     /// The three corner positions of triangle `t`.
+    ///
+    /// Panics if `t` or one of its vertex indices is out of range; every mesh that [`read`],
+    /// [`load`] and [`validate::repair`] return has its indices checked.
+    #[allow(clippy::indexing_slicing)] // indices checked by the readers (see above)
     pub fn corners(&self, t: usize) -> [[f64; 3]; 3] {
         let [i, j, k] = self.triangles[t];
         [
@@ -219,8 +238,8 @@ impl TriMesh {
         let n = self.vertices.len().max(1) as f64;
         let mut mean = [0.0; 3];
         for p in &self.vertices {
-            for i in 0..3 {
-                mean[i] += p[i] / n;
+            for (m, x) in mean.iter_mut().zip(p) {
+                *m += x / n;
             }
         }
         let (mut v, mut c) = (0.0, [0.0; 3]);
@@ -229,8 +248,13 @@ impl TriMesh {
             let (a, b, cc) = (sub(a, mean), sub(b, mean), sub(cc, mean));
             let w = dot(a, cross(b, cc));
             v += w;
-            for i in 0..3 {
-                c[i] += w * (a[i] + b[i] + cc[i]);
+            let s = [
+                a[0] + b[0] + cc[0],
+                a[1] + b[1] + cc[1],
+                a[2] + b[2] + cc[2],
+            ];
+            for (ci, si) in c.iter_mut().zip(s) {
+                *ci += w * si;
             }
         }
         if v.abs() < f64::MIN_POSITIVE {
@@ -251,9 +275,9 @@ impl TriMesh {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for p in &self.vertices {
-            for i in 0..3 {
-                lo[i] = lo[i].min(p[i]);
-                hi[i] = hi[i].max(p[i]);
+            for ((l, h), &x) in lo.iter_mut().zip(hi.iter_mut()).zip(p) {
+                *l = l.min(x);
+                *h = h.max(x);
             }
         }
         (lo, hi)
@@ -277,8 +301,8 @@ impl TriMesh {
     /// Adds `t` to every vertex.
     pub fn translate(&mut self, t: [f64; 3]) {
         for p in &mut self.vertices {
-            for i in 0..3 {
-                p[i] += t[i];
+            for (x, d) in p.iter_mut().zip(t) {
+                *x += d;
             }
         }
     }

@@ -48,9 +48,7 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
                 if poly.len() < 3 {
                     return Err(at("a face needs at least three vertices".into()));
                 }
-                for k in 2..poly.len() {
-                    mesh.triangles.push([poly[0], poly[k - 1], poly[k]]);
-                }
+                mesh.triangles.extend(crate::fan(&poly));
             }
             _ => {}
         }

@@ -54,9 +54,7 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
             if let Some(&bad) = list.iter().find(|&&i| i >= n) {
                 return Err(format!("face {f} refers to vertex {bad} of {n}"));
             }
-            for k in 2..list.len() {
-                mesh.triangles.push([list[0], list[k - 1], list[k]]);
-            }
+            mesh.triangles.extend(crate::fan(&list));
         }
     }
     Ok(mesh)
@@ -83,7 +81,7 @@ fn check_counts(bytes: &[u8]) -> Result<(), String> {
         return Ok(());
     };
     let body = bytes.len().saturating_sub(at + END.len()) as u64;
-    let Ok(header) = std::str::from_utf8(&bytes[..at]) else {
+    let Ok(header) = std::str::from_utf8(bytes.get(..at).unwrap_or_default()) else {
         return Ok(());
     };
     let mut binary = false;

@@ -83,7 +83,7 @@ fn parse_binary(body: &[u8], n: usize) -> TriMesh {
     for rec in body.chunks_exact(BINARY_TRIANGLE as usize).take(n) {
         let mut words = rec
             .chunks_exact(4)
-            .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]));
+            .map(|w| u32::from_le_bytes(w.try_into().unwrap_or_default()));
         // The stored normal is ignored: repair derives orientation from the winding.
         let _normal: [u32; 3] = std::array::from_fn(|_| words.next().unwrap_or(0));
         let tri: [u32; 3] = std::array::from_fn(|_| {

@@ -67,12 +67,16 @@ pub struct RepairReport {
 pub fn edge_face_counts(triangles: &[[u32; 3]]) -> HashMap<(u32, u32), u32> {
     let mut m = HashMap::with_capacity(triangles.len() * 3 / 2 + 1);
     for t in triangles {
-        for e in 0..3 {
-            let (a, b) = (t[e], t[(e + 1) % 3]);
+        for (a, b) in directed_edges(t) {
             *m.entry((a.min(b), a.max(b))).or_insert(0) += 1;
         }
     }
     m
+}
+
+/// The three edges of a triangle in its winding order.
+fn directed_edges(&[a, b, c]: &[u32; 3]) -> [(u32, u32); 3] {
+    [(a, b), (b, c), (c, a)]
 }
 
 /// Merges duplicate vertices (within [`MERGE_TOLERANCE`] of the bbox diagonal), drops
@@ -80,6 +84,8 @@ pub fn edge_face_counts(triangles: &[[u32; 3]]) -> HashMap<(u32, u32), u32> {
 /// manifold, winds every connected component consistently (breadth-first over shared edges)
 /// and flips each component whose signed volume is negative, so normals point outward.
 /// Vertex order is kept (first occurrence wins), so a clean mesh comes back unchanged.
+// Indexes vertex arrays of `n` entries by vertex indices checked `< n` on entry.
+#[allow(clippy::indexing_slicing)]
 pub fn repair(mesh: &TriMesh) -> Result<(TriMesh, RepairReport), Problem> {
     if mesh.vertices.is_empty() || mesh.triangles.is_empty() {
         return Err(Problem::Empty);
@@ -173,6 +179,8 @@ pub fn repair(mesh: &TriMesh) -> Result<(TriMesh, RepairReport), Problem> {
 
 /// For each vertex, the index of the first earlier vertex within `tol` (or itself). A hash
 /// grid with cell size `tol` so only the 27 neighbouring cells are searched.
+// The grid holds indices of vertices already visited, so every lookup is in range.
+#[allow(clippy::indexing_slicing)]
 fn merge_vertices(vertices: &[[f64; 3]], tol: f64) -> Vec<u32> {
     if tol <= 0.0 {
         // A single point: every vertex is the same.
@@ -216,13 +224,15 @@ fn merge_vertices(vertices: &[[f64; 3]], tol: f64) -> Vec<u32> {
 
 /// Winds every connected component consistently and outward. Requires a closed 2-manifold
 /// (every edge on exactly two faces). Returns the number of faces flipped.
+// Runs on the output of `repair`: indices compacted and in range, every edge on exactly two
+// faces (so each edge lookup finds its entry and both slots are set), `nf` faces per array.
+#[allow(clippy::indexing_slicing)]
 fn orient(mesh: &mut TriMesh) -> Result<usize, Problem> {
     let nf = mesh.triangles.len();
     // Edge -> the (at most two) faces on it.
     let mut edge_faces: HashMap<(u32, u32), [u32; 2]> = HashMap::with_capacity(nf * 3 / 2);
     for (f, t) in mesh.triangles.iter().enumerate() {
-        for e in 0..3 {
-            let (a, b) = (t[e], t[(e + 1) % 3]);
+        for (a, b) in directed_edges(t) {
             let slot = edge_faces
                 .entry((a.min(b), a.max(b)))
                 .or_insert([u32::MAX; 2]);
@@ -233,8 +243,7 @@ fn orient(mesh: &mut TriMesh) -> Result<usize, Problem> {
             }
         }
     }
-    let has_directed =
-        |t: &[u32; 3], a: u32, b: u32| (0..3).any(|e| t[e] == a && t[(e + 1) % 3] == b);
+    let has_directed = |t: &[u32; 3], a: u32, b: u32| directed_edges(t).contains(&(a, b));
     let mut component = vec![u32::MAX; nf];
     let mut flipped = vec![false; nf];
     let mut n_components = 0u32;
@@ -247,8 +256,7 @@ fn orient(mesh: &mut TriMesh) -> Result<usize, Problem> {
         queue.push_back(start);
         while let Some(f) = queue.pop_front() {
             let t = mesh.triangles[f];
-            for e in 0..3 {
-                let (a, b) = (t[e], t[(e + 1) % 3]);
+            for (a, b) in directed_edges(&t) {
                 let pair = edge_faces[&(a.min(b), a.max(b))];
                 let g = if pair[0] as usize == f {
                     pair[1]

@@ -15,7 +15,8 @@
 //! read); size (u16, micrometres, the sieve size: scale the library mesh by size / b of its
 //! shape); shape id (u16, library index).
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use ballast_shapes::Library;
 use std::io::{self, Read, Write};
@@ -93,6 +94,10 @@ impl Grains {
     }
 
     /// Solid volume of all grains (shape volume x (size / b)^3), m^3.
+    ///
+    /// Panics if a grain's shape id is not in `lib`; a read `grains.bin` is checked against its
+    /// library where both are loaded (`ballast_dataset::saved`).
+    #[allow(clippy::indexing_slicing)] // shape ids checked against the library (see above)
     pub fn solid_volume(&self, lib: &Library) -> f64 {
         self.items
             .iter()
@@ -103,7 +108,9 @@ impl Grains {
             .sum()
     }
 
-    /// (size, mass) of every grain for rock of `density` kg/m^3.
+    /// (size, mass) of every grain for rock of `density` kg/m^3. Panics as
+    /// [`Grains::solid_volume`] does on a shape id outside `lib`.
+    #[allow(clippy::indexing_slicing)] // shape ids checked against the library
     pub fn size_mass(&self, lib: &Library, density: f64) -> Vec<(f64, f64)> {
         self.items
             .iter()
@@ -170,9 +177,11 @@ impl Grains {
                     e
                 }
             })?;
-            let f = |o: usize| u32::from_le_bytes([rec[o], rec[o + 1], rec[o + 2], rec[o + 3]]);
-            let s = |o: usize| i16::from_le_bytes([rec[o], rec[o + 1]]);
-            let u = |o: usize| u16::from_le_bytes([rec[o], rec[o + 1]]);
+            let at = |o: usize| rec.get(o..).unwrap_or_default();
+            let word = |o: usize| at(o).first_chunk().copied().map_or(0, u32::from_le_bytes);
+            let f = word;
+            let s = |o: usize| at(o).first_chunk().copied().map_or(0, i16::from_le_bytes);
+            let u = |o: usize| at(o).first_chunk().copied().map_or(0, u16::from_le_bytes);
             items.push(Grain {
                 position: [f(0), f(4), f(8)],
                 rotation: [s(12), s(14), s(16), s(18)],

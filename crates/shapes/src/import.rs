@@ -2,7 +2,8 @@
 //! (closed, manifold, outward), centred on its centroid, scaled to d_eq = 1, and given a
 //! collision hull and its morphology, exactly like a procedural rock.
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::path::{Path, PathBuf};
 

@@ -12,7 +12,8 @@
 //! (closed, manifold, outward), checks each hull is convex, and recomputes the morphology,
 //! refusing a `library.json` whose volumes disagree with its meshes.
 
-#![deny(clippy::unwrap_used, clippy::expect_used)] // a reader of untrusted files (issue 17)
+// A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::path::{Path, PathBuf};
 
@@ -75,6 +76,7 @@ pub struct Spread {
 
 impl Spread {
     /// Spread of `values` (all NaN-free); zeros for an empty slice.
+    #[allow(clippy::indexing_slicing)] // n >= 1 past the early return, so every index is < n
     pub fn of(values: &[f64]) -> Spread {
         if values.is_empty() {
             return Spread {
@@ -243,6 +245,31 @@ pub fn save_with_sources(lib: &Library, sources: &[Source], dir: &Path) -> Resul
     std::fs::write(&path, json + "\n").map_err(io(&path))
 }
 
+/// `dir/rel` for a file a library names, refused unless `rel` is a plain relative path below
+/// `dir`: a library copied from someone else must not make us read `/etc/...` or `../..`.
+fn inside(
+    dir: &Path,
+    json: &Path,
+    shape: &str,
+    field: &str,
+    rel: &str,
+) -> Result<PathBuf, ShapeError> {
+    use std::path::Component;
+    let p = Path::new(rel);
+    let plain = !rel.is_empty() && p.components().all(|c| matches!(c, Component::Normal(_)));
+    if !plain {
+        return Err(bad(
+            json,
+            format!(
+                "shape '{shape}': {field} path '{rel}' is not a file inside the library folder \
+                 (paths in library.json are relative to it, like 'meshes/rock_0000.ply', \
+                 without '..')"
+            ),
+        ));
+    }
+    Ok(dir.join(p))
+}
+
 /// Reads and validates the library folder `dir`; returns the library and each shape's source
 /// (for imported scans).
 pub fn load(dir: &Path) -> Result<(Library, Vec<Option<Source>>), ShapeError> {
@@ -274,8 +301,8 @@ pub fn load(dir: &Path) -> Result<(Library, Vec<Option<Source>>), ShapeError> {
                 format!("shape {i} ('{}') has id {}", e.name, e.id),
             ));
         }
-        let mesh_path: PathBuf = dir.join(&e.mesh);
-        let hull_path: PathBuf = dir.join(&e.hull);
+        let mesh_path = inside(dir, &path, &e.name, "mesh", &e.mesh)?;
+        let hull_path = inside(dir, &path, &e.name, "hull", &e.hull)?;
         let mesh = ballast_mesh::load(&mesh_path, Unit::M)?;
         let hull = ballast_mesh::load(&hull_path, Unit::M)?;
         let morphology = Morphology::of(&mesh)

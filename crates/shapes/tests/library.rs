@@ -172,6 +172,39 @@ fn loading_refuses_a_library_whose_meshes_do_not_match_its_json() {
 }
 
 #[test]
+fn loading_refuses_mesh_paths_outside_the_library_folder() {
+    let lib = Library::procedural(1, 5).unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("lib");
+    lib.save(&dir).unwrap();
+    // A real, valid mesh one folder up: reading it would succeed, so only the path rule stops it.
+    std::fs::copy(
+        dir.join("meshes/rock_0000.ply"),
+        root.path().join("outside.ply"),
+    )
+    .unwrap();
+    let json = std::fs::read_to_string(dir.join("library.json")).unwrap();
+    let abs = root.path().join("outside.ply").display().to_string();
+    for (field, folder, bad) in [
+        ("mesh", "meshes", "../outside.ply"),
+        ("hull", "hulls", "hulls/../../outside.ply"),
+        ("mesh", "meshes", abs.as_str()),
+        ("mesh", "meshes", ""),
+    ] {
+        let good = format!("{folder}/rock_0000.ply");
+        assert!(json.contains(&good));
+        std::fs::write(dir.join("library.json"), json.replace(&good, bad)).unwrap();
+        let err = Library::load(&dir).unwrap_err().to_string();
+        assert!(
+            err.contains("library.json") && err.contains(&format!("{field} path '{bad}'")),
+            "{bad}: {err}"
+        );
+    }
+    std::fs::write(dir.join("library.json"), &json).unwrap();
+    assert_eq!(Library::load(&dir).unwrap().len(), 1);
+}
+
+#[test]
 fn imported_scans_are_normalised_with_hull_and_morphology() {
     let files = vec![
         scans().join("Ballast_1.obj"),
