@@ -18,6 +18,9 @@
 //! count_max = 600
 //! depth_layers = 2.0        # dense: target depth in median coarse sizes
 //! density_kg_m3 = 2650.0
+//! fines_displacement_rms_m = 0.003   # fines surface relief (layout default when absent)
+//! fines_displacement_modes = 12
+//! fines_displacement_max_wave = 8    # waves across the floor: 8 = relief of 6 cm and up
 //!
 //! [render]
 //! resolution = 512
@@ -192,6 +195,13 @@ pub struct PileSection {
     pub shakes: Option<u32>,
     /// Porosity of the fines' bulk volume.
     pub fines_porosity: Option<f64>,
+    /// RMS of the fines surface relief, m (layout default when absent: 3 mm).
+    pub fines_displacement_rms_m: Option<f64>,
+    /// Number of sine modes in the fines surface relief (layout default when absent: 12).
+    pub fines_displacement_modes: Option<u32>,
+    /// Highest wave number of the relief, waves across the floor (layout default: 8, relief of
+    /// 6 cm and longer on 0.5 m; 128 gives millimetre detail like the runner's displacement map).
+    pub fines_displacement_max_wave: Option<u32>,
     /// Floor size `[x, y]` in metres (layout default when absent: 0.5 x 0.5 dense, 1 x 1 paper).
     pub container_m: Option<[f64; 2]>,
 }
@@ -208,6 +218,9 @@ impl Default for PileSection {
             restitution: None,
             shakes: None,
             fines_porosity: None,
+            fines_displacement_rms_m: None,
+            fines_displacement_modes: None,
+            fines_displacement_max_wave: None,
             container_m: None,
         }
     }
@@ -390,6 +403,35 @@ impl Config {
                 "must be positive",
             ));
         }
+        if let Some(n) = p
+            .fines_porosity
+            .filter(|n| !(n.is_finite() && (0.0..1.0).contains(n)))
+        {
+            return Err(bad("pile.fines_porosity", n, "must be in [0, 1)"));
+        }
+        if let Some(r) = p
+            .fines_displacement_rms_m
+            .filter(|r| !(r.is_finite() && (0.0..=0.1).contains(r)))
+        {
+            return Err(bad(
+                "pile.fines_displacement_rms_m",
+                r,
+                "must be 0 to 0.1 m",
+            ));
+        }
+        if let Some(m) = p.fines_displacement_modes.filter(|&m| m > 100_000) {
+            return Err(bad("pile.fines_displacement_modes", m, "at most 100000"));
+        }
+        if let Some(k) = p
+            .fines_displacement_max_wave
+            .filter(|k| !(1..=4096).contains(k))
+        {
+            return Err(bad(
+                "pile.fines_displacement_max_wave",
+                k,
+                "must be 1..4096 waves across the floor",
+            ));
+        }
         if let Some([x, y]) = p.container_m {
             if !(x.is_finite() && y.is_finite() && x > 0.0 && y > 0.0) {
                 return Err(bad(
@@ -541,6 +583,26 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("pile.density_kg_m3") && e.contains("-3"), "{e}");
+        for (line, key) in [
+            ("fines_porosity = 1.0", "pile.fines_porosity"),
+            (
+                "fines_displacement_rms_m = -0.001",
+                "pile.fines_displacement_rms_m",
+            ),
+            (
+                "fines_displacement_modes = 1000000",
+                "pile.fines_displacement_modes",
+            ),
+            (
+                "fines_displacement_max_wave = 0",
+                "pile.fines_displacement_max_wave",
+            ),
+        ] {
+            let e = Config::parse(&format!("[pile]\n{line}\n"), "c.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{line}: {e}");
+        }
     }
 
     #[test]

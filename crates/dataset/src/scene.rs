@@ -209,6 +209,19 @@ pub fn plan_scene(
     if let Some(n) = config.pile.fines_porosity {
         spec.config.fines.porosity = n;
     }
+    let f = &mut spec.config.fines;
+    f.displacement_rms = config
+        .pile
+        .fines_displacement_rms_m
+        .unwrap_or(f.displacement_rms);
+    f.displacement_modes = config
+        .pile
+        .fines_displacement_modes
+        .unwrap_or(f.displacement_modes);
+    f.displacement_max_wave = config
+        .pile
+        .fines_displacement_max_wave
+        .unwrap_or(f.displacement_max_wave);
     let scene = build_scene(lib, &spec).map_err(|e| format!("pile: {e}"))?;
     let pile_seconds = t0.elapsed().as_secs_f64();
     let label_small = config.pile.layout == LayoutName::Paper;

@@ -54,14 +54,17 @@ pub struct Displacement {
 }
 
 impl Displacement {
-    /// Draws `n` modes with RMS amplitude `rms` for a `width` x `depth` floor.
-    pub fn random(width: f64, depth: f64, n: u32, rms: f64, key: SeedKey) -> Self {
+    /// Draws `n` modes with RMS amplitude `rms` for a `width` x `depth` floor, wave numbers
+    /// in `-max_wave..max_wave` along each axis.
+    pub fn random(width: f64, depth: f64, n: u32, rms: f64, max_wave: u32, key: SeedKey) -> Self {
         let mut rng = key_rng(key, "fines-displacement", 0);
         let mut modes = Vec::new();
+        let span = 2 * u64::from(max_wave.max(1));
+        let half = max_wave.max(1) as i32;
         for _ in 0..n {
             let (kx, ky) = loop {
-                let kx = rng.int_range(0, 16) as i32 - 8;
-                let ky = rng.int_range(0, 16) as i32 - 8;
+                let kx = rng.int_range(0, span) as i32 - half;
+                let ky = rng.int_range(0, span) as i32 - half;
                 if kx != 0 || ky != 0 {
                     break (kx, ky);
                 }
@@ -330,6 +333,7 @@ pub(crate) fn build_fines(
         c.depth,
         fc.displacement_modes,
         fc.displacement_rms,
+        fc.displacement_max_wave,
         key,
     );
     let disp = displacement_grid(&coarse_cols, &displacement);

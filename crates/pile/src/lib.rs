@@ -200,6 +200,10 @@ pub struct FinesConfig {
     pub displacement_rms: f64,
     /// Number of sinusoidal displacement modes.
     pub displacement_modes: u32,
+    /// Highest wave number of a mode along x or y (waves across the floor): 8 gives relief of
+    /// 6 cm and longer on a 0.5 m floor; the runner's image displacement has millimetre detail.
+    #[serde(default = "default_max_wave")]
+    pub displacement_max_wave: u32,
     /// Range (inclusive) of the number of small particles dropped on the surface.
     pub small_count: (usize, usize),
     /// Size range of the small particles (sieve size, uniform), m.
@@ -220,6 +224,10 @@ pub struct FinesConfig {
     pub small_size_is_deq: bool,
 }
 
+fn default_max_wave() -> u32 {
+    8
+}
+
 impl Default for FinesConfig {
     fn default() -> Self {
         FinesConfig {
@@ -227,6 +235,7 @@ impl Default for FinesConfig {
             cell: 0.002,
             displacement_rms: 0.003,
             displacement_modes: 12,
+            displacement_max_wave: default_max_wave(),
             small_count: (400, 600),
             small_size: (0.00254, 0.0095),
             grain_size: (0.000762, 0.00254),
@@ -393,6 +402,20 @@ impl PileConfig {
         }
         pos("fines.cell", f.cell)?;
         nonneg("fines.displacement_rms", f.displacement_rms)?;
+        if !(1..=4096).contains(&f.displacement_max_wave) {
+            return Err(PileError::InvalidConfig {
+                field: "fines.displacement_max_wave",
+                value: f.displacement_max_wave.to_string(),
+                reason: "must be in 1..=4096 waves across the floor",
+            });
+        }
+        if f.displacement_modes > 100_000 {
+            return Err(PileError::InvalidConfig {
+                field: "fines.displacement_modes",
+                value: f.displacement_modes.to_string(),
+                reason: "must be at most 100000",
+            });
+        }
         if f.small_count.0 > f.small_count.1 {
             return Err(PileError::InvalidConfig {
                 field: "fines.small_count",

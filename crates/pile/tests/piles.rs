@@ -346,6 +346,21 @@ fn zero_or_negative_density_is_a_clear_error() {
 }
 
 #[test]
+fn fines_relief_outside_its_range_is_a_clear_error() {
+    for (max_wave, modes, field) in [
+        (0, 12, "fines.displacement_max_wave"),
+        (5000, 12, "fines.displacement_max_wave"),
+        (8, 200_000, "fines.displacement_modes"),
+    ] {
+        let mut cfg = PileConfig::for_layout(Layout::Paper);
+        cfg.fines.displacement_max_wave = max_wave;
+        cfg.fines.displacement_modes = modes;
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains(field), "{err}");
+    }
+}
+
+#[test]
 fn a_gradation_without_coarse_part_is_a_clear_error() {
     let fines_only = Gradation::new(
         "fines-only",
