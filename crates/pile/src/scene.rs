@@ -149,7 +149,14 @@ pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> 
         .iter()
         .map(|s| ShapeDims {
             volume: s.morphology.volume,
-            b: s.morphology.b,
+            b: match spec.layout {
+                // The runner sizes every stone by its volume-equivalent diameter, drawn
+                // uniform in the sieve interval (`gen_ballast`, `diameter_calculate`), so its
+                // stones are about 1.2x our sieve-sized ones and carry 1.75x the volume (and
+                // the fines that go with it): the paper layout measures size the same way.
+                Layout::Paper => (6.0 * s.morphology.volume / std::f64::consts::PI).cbrt(),
+                Layout::Sparse | Layout::Dense => s.morphology.b,
+            },
         })
         .collect();
     let grad = &spec.gradation;
