@@ -39,6 +39,9 @@ use crate::config::ConfigError;
 /// depth_gain = 0.8        # mixing rate r_i = r(FI) (1 + depth_gain (burial - 0.5))
 /// dust_max = 0.5          # dust-covered share of top faces at FI 40 and above
 /// wet = 0.0               # moisture 0..1: darker, more saturated
+/// relief = 0.25           # slope of the fracture relief on stone faces (0 = flat facets)
+/// relief_scale = 0.3      # its feature size over the stone's size
+/// gap_fill_max = 0.9      # share of the deepest void surfaces under lodged fines at FI 23+
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -70,6 +73,13 @@ pub struct AppearanceSection {
     pub dust_max: f64,
     /// Moisture, 0 (dry) to 1.
     pub wet: f64,
+    /// Slope of the fracture relief on stone faces (shading only; 0 = flat facets).
+    pub relief: f64,
+    /// Feature size of the fracture relief over the stone's size.
+    pub relief_scale: f64,
+    /// Share of surface covered by fines lodged in the voids just above the fines surface at
+    /// FI >= 23 (linear from nothing at FI 7: clean ballast holds no fines in its voids).
+    pub gap_fill_max: f64,
 }
 
 impl Default for AppearanceSection {
@@ -87,6 +97,9 @@ impl Default for AppearanceSection {
             depth_gain: 0.8,
             dust_max: 0.5,
             wet: 0.0,
+            relief: 0.25,
+            relief_scale: 0.3,
+            gap_fill_max: 0.9,
         }
     }
 }
@@ -133,6 +146,12 @@ pub struct AppearanceRecipe {
     pub dust: f64,
     /// Moisture.
     pub wet: f64,
+    /// As [`AppearanceSection::relief`] (0 in recipes before the relief: flat facets).
+    pub relief: f64,
+    /// As [`AppearanceSection::relief_scale`].
+    pub relief_scale: f64,
+    /// Lodged-fines share for this scene's fouling index (0 in older recipes).
+    pub gap_fill: f64,
 }
 
 enum Parsed {
@@ -223,10 +242,19 @@ impl AppearanceSection {
             ("depth_gain", self.depth_gain, 4.0),
             ("dust_max", self.dust_max, 1.0),
             ("wet", self.wet, 1.0),
+            ("relief", self.relief, 1.0),
+            ("gap_fill_max", self.gap_fill_max, 1.0),
         ] {
             if !(0.0..=max).contains(&v) {
                 return Err(bad(key, v.to_string(), &format!("must be in 0..{max}")));
             }
+        }
+        if !(self.relief_scale > 0.0 && self.relief_scale <= 4.0) {
+            return Err(bad(
+                "relief_scale",
+                self.relief_scale.to_string(),
+                "must be in (0, 4]",
+            ));
         }
         if !(self.tile_m > 0.0 && self.tile_m.is_finite()) {
             return Err(bad("tile_m", self.tile_m.to_string(), "must be > 0"));
@@ -306,6 +334,9 @@ impl AppearanceSection {
                 depth_gain: self.depth_gain,
                 dust: self.dust_max * (fi_9_5 / 40.0).clamp(0.0, 1.0),
                 wet: self.wet,
+                relief: self.relief,
+                relief_scale: self.relief_scale,
+                gap_fill: self.gap_fill_max * ((fi_9_5 - 7.0) / 16.0).clamp(0.0, 1.0),
             },
         ))
     }
@@ -323,11 +354,24 @@ pub struct StoneLook<'a> {
     pub mix_r: f64,
 }
 
+/// Where one stone sits relative to the fines.
+#[derive(Debug, Clone, Copy)]
+pub struct StonePlace {
+    /// Share of its height below the fines surface, 0..1.
+    pub burial: f64,
+    /// Its size (volume-equivalent diameter), metres.
+    pub size: f64,
+    /// World height of the fines surface under it, metres.
+    pub fines_level: f64,
+    /// Height above the fines surface over which lodged fines fade out, metres.
+    pub gap_band: f64,
+}
+
 impl StoneLook<'_> {
     /// The material of one stone drawn from `key` (its own item of the scene's
-    /// "appearance" stage); `burial` in [0, 1] is the share of its height below the fines
-    /// surface.
-    pub fn material(&self, key: SeedKey, burial: f64) -> Material {
+    /// "appearance" stage), placed at `place`.
+    pub fn material(&self, key: SeedKey, place: StonePlace) -> Material {
+        let burial = place.burial;
         let a = self.appearance;
         let mut rng = key.rng();
         // Always the same number of draws, so one knob never shifts another's values.
@@ -367,9 +411,20 @@ impl StoneLook<'_> {
             mix_r: r.clamp(0.0, 1.0) as f32,
             feature_size: base.feature_size * (a.grain_jitter * zg).exp() as f32,
             tint,
-            // Stones differ in how much dust they hold (shape of the top face, exposure).
-            dust: (a.dust * (0.6 + 0.8 * dust_u)).clamp(0.0, 1.0) as f32,
+            // Stones differ in how much dust they hold (shape of the top face, exposure, how
+            // recently traffic or rain disturbed them): fouled ballast shows caked and nearly
+            // clean stones side by side. With only +-40 % between stones every fouled stone
+            // became the same mix of rock and fines, and the between-stone luminance CV fell
+            // to 0.15-0.17 at fi39 (real gravel 0.20-0.33).
+            dust: (a.dust * (0.15 + 1.7 * dust_u)).clamp(0.0, 1.0) as f32,
             wet: a.wet as f32,
+            // Fracture steps a few per facet whatever the stone's size: a 60 mm stone at
+            // 2500 px is hundreds of pixels across and its facets must not read as planes.
+            relief: a.relief as f32,
+            relief_size: (a.relief_scale * place.size).max(1e-4) as f32,
+            gap_fill: a.gap_fill as f32,
+            fines_level: place.fines_level as f32,
+            gap_band: place.gap_band.max(1e-3) as f32,
             ..base
         }
     }

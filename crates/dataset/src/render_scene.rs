@@ -9,7 +9,7 @@ use ballast_shapes::Library;
 
 use ballast_core::SeedKey;
 
-use crate::appearance::StoneLook;
+use crate::appearance::{StoneLook, StonePlace};
 use crate::recipe::SceneRecipe;
 
 /// Material indices used by [`build`]. The scene's primary rock look without per-stone
@@ -28,6 +28,22 @@ fn transform(p: &Particle) -> Transform {
         translation: p.translation.map(|v| v as f32),
         scale: p.scale as f32,
     }
+}
+
+/// The height of the pile's top (90th percentile of the coarse particles' tops) and the
+/// median particle size, metres (0 for an empty pile).
+fn top_and_median_size(particles: &[Particle]) -> (f64, f64) {
+    if particles.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mut tops: Vec<f64> = particles
+        .iter()
+        .map(|p| p.translation[2] + 0.5 * p.scale)
+        .collect();
+    let mut sizes: Vec<f64> = particles.iter().map(|p| p.scale).collect();
+    tops.sort_by(f64::total_cmp);
+    sizes.sort_by(f64::total_cmp);
+    (tops[tops.len() * 9 / 10], sizes[sizes.len() / 2])
 }
 
 /// The render scene of `pile`. Coarse particles carry their ids (1..N) into the instance pass;
@@ -199,13 +215,31 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
         mix_r: recipe.mix_r,
     };
     let key = SeedKey::new(recipe.seed, recipe.index, "appearance");
+    let (top, d50) = top_and_median_size(pile.particles);
+    // Lodged fines fade out between the fines surface and the top of the pile, over at least a
+    // stone's size where the fines reach the top (a stone standing far out of the mud is
+    // cleaner on top than one that barely shows).
+    let band = |level: f64| (top - level).max(d50);
+    let mean_level = pile.fines.height.max(0.0);
+    let small = Material {
+        gap_fill: a.gap_fill as f32,
+        fines_level: mean_level as f32,
+        gap_band: band(mean_level).max(1e-3) as f32,
+        ..small
+    };
     let mut materials = vec![rock, small, fines_mat];
     materials.extend(pile.particles.iter().map(|p| {
         // Share of the stone's height (its volume-equivalent diameter) below the fines surface.
         let r = 0.5 * p.scale;
         let s = pile.fines.surface_at(p.translation[0], p.translation[1]);
         let burial = ((s - (p.translation[2] - r)) / (2.0 * r)).clamp(0.0, 1.0);
-        stone.material(key.item(p.id as u64), burial)
+        let place = StonePlace {
+            burial,
+            size: p.scale,
+            fines_level: s,
+            gap_band: band(s),
+        };
+        stone.material(key.item(p.id as u64), place)
     }));
     RenderScene {
         container,

@@ -98,7 +98,7 @@ pub fn surface(scene: &PreparedScene, hit: &Hit, ray: &Ray) -> Surface {
     });
     let mat = &scene.materials()[inst.material as usize];
     let ng = inst.dir_to_world(n_obj);
-    let sp = mat.shade(p_obj, n_obj, ng.z, seed);
+    let sp = mat.shade(p_obj, n_obj, ng.z, p.z, seed);
     Surface {
         p,
         ng,

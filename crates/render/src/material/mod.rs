@@ -52,6 +52,12 @@ fn default_feature() -> f32 {
 fn default_tint() -> [f32; 3] {
     [1.0; 3]
 }
+fn default_relief_size() -> f32 {
+    0.01
+}
+fn default_gap_band() -> f32 {
+    0.02
+}
 
 /// A surface material.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,6 +92,23 @@ pub struct Material {
     /// raised to the power 1 + wet, so the weaker channels darken most).
     #[serde(default)]
     pub wet: f32,
+    /// Fracture relief: slope of a ridged relief whose features are `relief_size` across, so
+    /// that a stone's large facets are not flat planes (shading normal only; 0 = none).
+    #[serde(default)]
+    pub relief: f32,
+    /// Feature size of the fracture relief, metres (scaled to the particle: a few per facet).
+    #[serde(default = "default_relief_size")]
+    pub relief_size: f32,
+    /// Fines lodged in the voids: the largest share (0..1) of surface they cover, reached at
+    /// the fines surface and fading out over `gap_band` above it (0 = none).
+    #[serde(default)]
+    pub gap_fill: f32,
+    /// World height of the fines surface under the object, metres.
+    #[serde(default)]
+    pub fines_level: f32,
+    /// Height above `fines_level` over which lodged fines fade out, metres.
+    #[serde(default = "default_gap_band")]
+    pub gap_band: f32,
 }
 
 impl Default for Material {
@@ -100,6 +123,11 @@ impl Default for Material {
             tint: default_tint(),
             dust: 0.0,
             wet: 0.0,
+            relief: 0.0,
+            relief_size: default_relief_size(),
+            gap_fill: 0.0,
+            fines_level: 0.0,
+            gap_band: default_gap_band(),
         }
     }
 }
@@ -117,6 +145,11 @@ impl Material {
             tint: default_tint(),
             dust: 0.0,
             wet: 0.0,
+            relief: 0.0,
+            relief_size: default_relief_size(),
+            gap_fill: 0.0,
+            fines_level: 0.0,
+            gap_band: default_gap_band(),
         }
     }
 
@@ -151,7 +184,25 @@ impl Material {
         if !self.tint.iter().all(|v| (0.0..=4.0).contains(v)) {
             return Err(format!("tint {:?} must be in [0, 4]", self.tint));
         }
-        for (name, v) in [("dust", self.dust), ("wet", self.wet)] {
+        if !(self.relief >= 0.0 && self.relief <= 2.0) {
+            return Err(format!("relief {} must be in [0, 2]", self.relief));
+        }
+        for (name, v) in [
+            ("relief_size", self.relief_size),
+            ("gap_band", self.gap_band),
+        ] {
+            if v.is_nan() || v <= 0.0 || v.is_infinite() {
+                return Err(format!("{name} {v} must be > 0"));
+            }
+        }
+        if !self.fines_level.is_finite() {
+            return Err(format!("fines_level {} must be finite", self.fines_level));
+        }
+        for (name, v) in [
+            ("dust", self.dust),
+            ("wet", self.wet),
+            ("gap_fill", self.gap_fill),
+        ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("{name} {v} must be in [0, 1]"));
             }
@@ -210,6 +261,11 @@ pub struct PreparedMaterial {
     coat_tint: Vec3,
     dust: f32,
     wet: f32,
+    relief: f32,
+    inv_relief: f32,
+    gap_fill: f32,
+    fines_level: f32,
+    inv_gap_band: f32,
 }
 
 /// What shading a point yields: albedo and the bumped shading normal (object frame).
@@ -242,16 +298,21 @@ impl PreparedMaterial {
                     coat_tint: Vec3::from(m.tint.map(|t| t.powf(0.75))),
                     dust: m.dust,
                     wet: m.wet,
+                    relief: m.relief,
+                    inv_relief: 1.0 / m.relief_size,
+                    gap_fill: m.gap_fill,
+                    fines_level: m.fines_level,
+                    inv_gap_band: 1.0 / m.gap_band,
                 })
             })
             .collect()
     }
 
-    /// Shades point `p` (metres, object frame) with geometric normal `n` (object frame, unit)
-    /// whose world z component is `up` (1 facing the sky); `seed` decorrelates the noise of
-    /// different objects.
+    /// Shades point `p` (metres, object frame) at world height `z` with geometric normal `n`
+    /// (object frame, unit) whose world z component is `up` (1 facing the sky); `seed`
+    /// decorrelates the noise of different objects.
     #[inline]
-    pub fn shade(&self, p: Vec3A, n: Vec3A, up: f32, seed: u32) -> ShadePoint {
+    pub fn shade(&self, p: Vec3A, n: Vec3A, up: f32, z: f32, seed: u32) -> ShadePoint {
         // A per-object shift (under 0.5 m, so image textures start at another place on each
         // stone). It must stay small: noise is evaluated at q / feature x up to 5, and an f32
         // near 10^7 (what a shift of thousands of metres gave) is quantised to whole noise
@@ -260,7 +321,16 @@ impl PreparedMaterial {
         let q = p + Vec3A::new(shift(0), shift(10), shift(20));
         let coarse = self.coarse.albedo(q, n, self.inv_feature, seed) * self.tint;
         let dust = self.dust * texture_mixing::upward_share(up);
-        let (albedo, fines_cover) = if self.mix_r > 0.0 || dust > 0.0 {
+        let lodged = if self.gap_fill > 0.0 {
+            // Fines work up into the voids from their surface and lodge on ledges and in the
+            // crevices between stones, so the deeper a point sits in a gap the more of it they
+            // cover; hardly any on steep or downward faces.
+            let t = (1.0 - (z - self.fines_level) * self.inv_gap_band).clamp(0.0, 1.0);
+            self.gap_fill * t * (0.35 + 0.65 * texture_mixing::upward_share(up))
+        } else {
+            0.0
+        };
+        let (albedo, fines_cover) = if self.mix_r > 0.0 || dust > 0.0 || lodged > 0.0 {
             let field = noise::fbm(q * (0.5 * self.inv_feature), 2, seed ^ 0xf1e5);
             let mut m = texture_mixing::mixing_rate(self.mix_r, field);
             if dust > 0.0 {
@@ -271,6 +341,11 @@ impl PreparedMaterial {
                     dust,
                     field + 0.3 * (speck - 0.5),
                 ));
+            }
+            if lodged > 0.0 {
+                // Its own coverage field, larger than the dust's: fines fill whole crevices.
+                let fill = noise::fbm(q * (0.2 * self.inv_feature), 2, seed ^ 0x9a95);
+                m = m.max(texture_mixing::dust_cover(lodged, fill));
             }
             // The coating takes three quarters of the stone's tint (in log terms): rock flour of the stone
             // itself and its moisture make the dust on one stone lighter or darker than on the
@@ -286,11 +361,19 @@ impl PreparedMaterial {
         } else {
             albedo
         };
-        let normal = if self.bump > 0.0 {
-            // Relief h(q) = fbm(q / feature); shading normal n - bump * (∇h projected on the plane).
-            let g = noise::fbm_grad(q * self.inv_feature, 2, seed ^ 0xb0b);
+        let normal = if self.bump > 0.0 || self.relief > 0.0 {
+            // Relief h(q) = bump fbm(q / feature) + relief ridged(q / relief_size) (grain and
+            // fracture steps); shading normal n - ∇h projected on the plane. Shading only: the
+            // exact passes take the geometric normal.
+            let mut g = Vec3A::ZERO;
+            if self.bump > 0.0 {
+                g = noise::fbm_grad(q * self.inv_feature, 2, seed ^ 0xb0b) * self.bump;
+            }
+            if self.relief > 0.0 {
+                g += noise::ridged_grad(q * self.inv_relief, 2, seed ^ 0x7e1e) * self.relief;
+            }
             let gt = g - n * g.dot(n);
-            let b = (n - gt * self.bump).normalize_or(n);
+            let b = (n - gt).normalize_or(n);
             if b.dot(n) > 0.05 {
                 b
             } else {
@@ -322,13 +405,94 @@ mod tests {
                     let x = ((i % n) as f32 + 0.25 + 0.5 * (s % 2) as f32) * pixel;
                     let y = ((i / n) as f32 + 0.25 + 0.5 * (s / 2) as f32) * pixel;
                     let c = m
-                        .shade(Vec3A::new(x, y, 0.0123), Vec3A::Z, 1.0, seed)
+                        .shade(Vec3A::new(x, y, 0.0123), Vec3A::Z, 1.0, 0.0123, seed)
                         .albedo;
                     l += 0.25 * (0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z);
                 }
                 l
             })
             .collect()
+    }
+
+    /// Angle (degrees) of each 1 cm block's mean shading normal from the facet's normal, over a
+    /// flat 8 cm facet: how far the shading of a large facet is from a plane's.
+    fn block_tilts(m: &Material) -> Vec<f32> {
+        let prepared = PreparedMaterial::prepare_all(std::slice::from_ref(m))
+            .unwrap()
+            .remove(0);
+        let mut tilts = Vec::new();
+        for by in 0..8 {
+            for bx in 0..8 {
+                let mut sum = Vec3A::ZERO;
+                for k in 0..64 {
+                    let x = (bx as f32 + (k % 8) as f32 / 8.0) * 0.01;
+                    let y = (by as f32 + (k / 8) as f32 / 8.0) * 0.01;
+                    sum += prepared
+                        .shade(Vec3A::new(x, y, 0.0), Vec3A::Z, 1.0, 0.0, 77)
+                        .normal;
+                }
+                tilts.push(
+                    sum.normalize()
+                        .dot(Vec3A::Z)
+                        .clamp(-1.0, 1.0)
+                        .acos()
+                        .to_degrees(),
+                );
+            }
+        }
+        tilts
+    }
+
+    #[test]
+    fn fracture_relief_bends_large_facets_that_the_grain_bump_leaves_flat() {
+        // A 60 mm stone (relief features 18 mm, as the dataset scales them): the 4 mm grain
+        // bump averages out over a centimetre, so alone it leaves a facet a plane; the relief
+        // tilts whole centimetre patches by several degrees.
+        let grain_only = Material::default();
+        let relief = Material {
+            relief: 0.25,
+            relief_size: 0.018,
+            ..Material::default()
+        };
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        let (flat, bent) = (block_tilts(&grain_only), block_tilts(&relief));
+        let (f, b) = (mean(&flat), mean(&bent));
+        assert!(
+            f < 2.0 && b > 4.0,
+            "grain bump alone {f:.2} deg, with relief {b:.2} deg"
+        );
+        // Shading stays plausible: no patch tilted past 45 degrees.
+        assert!(bent.iter().all(|t| *t < 45.0), "{bent:?}");
+    }
+
+    #[test]
+    fn relief_and_lodged_fines_change_the_colour_image_but_not_the_exact_passes() {
+        use crate::camera::Camera;
+        use crate::light::LightingSpec;
+        use crate::test_scene::rock_scene;
+        let plain = rock_scene(10, 0.3, true, 4);
+        let mut shaded = plain.clone();
+        for m in &mut shaded.materials {
+            m.relief = 0.2;
+            m.relief_size = 0.01;
+            m.gap_fill = 0.8;
+            m.fines_level = 0.0;
+            m.gap_band = 0.05;
+        }
+        let cam = Camera::top_down_pinhole(&plain.container, 24, 24, 40.0);
+        let settings = crate::RenderSettings {
+            spp: 2,
+            seed: 3,
+            threads: 1,
+            ..Default::default()
+        };
+        let render = |s: &crate::RenderScene| {
+            let p = crate::PreparedScene::build(s).unwrap();
+            crate::render(&p, &cam, &[LightingSpec::Overcast], &settings).unwrap()
+        };
+        let (a, b) = (render(&plain), render(&shaded));
+        assert_eq!(a.passes, b.passes);
+        assert_ne!(a.images[0].1.pixels, b.images[0].1.pixels);
     }
 
     #[test]

@@ -155,6 +155,27 @@ pub fn fbm_grad(p: Vec3A, octaves: u32, seed: u32) -> Vec3A {
     g * (0.5 / norm)
 }
 
+/// Gradient of a ridged fractal sum, h = Σ a_k (1 - |s_k|) / Σ a_k over `octaves` rotated
+/// simplex noises s_k (lacunarity 2.03, gain 0.5). Its relief has creases where a noise crosses
+/// zero, which read as the ridges and steps of a fracture surface; the smooth [`fbm`] reads as
+/// weathered, rounded rock.
+#[inline]
+pub fn ridged_grad(p: Vec3A, octaves: u32, seed: u32) -> Vec3A {
+    let (mut g, mut amp, mut norm, mut freq) = (Vec3A::ZERO, 1.0, 0.0, 1.0);
+    let mut q = ROTATION * p;
+    let mut back = ROTATION.transpose();
+    for k in 0..octaves {
+        let (v, gs) = simplex_grad(q, seed.wrapping_add(k * 7919));
+        g -= back * gs * (amp * freq * v.signum());
+        norm += amp;
+        amp *= 0.5;
+        freq *= 2.03;
+        q = ROTATION * q * 2.03;
+        back *= ROTATION.transpose();
+    }
+    g / norm
+}
+
 /// Fractal sum of `octaves` rotated simplex noises (lacunarity 2.03, gain 0.5), mapped to
 /// [0, 1) with mean about 0.5.
 #[inline]
@@ -198,6 +219,50 @@ mod tests {
             let fg = fbm_grad(p, 3, 9);
             assert!((f - fg).abs().max_element() < 2e-2, "fbm {p}: {f} vs {fg}");
         }
+    }
+
+    #[test]
+    fn ridged_gradient_matches_finite_differences_off_the_creases() {
+        let ridged = |q: Vec3A| {
+            let (mut h, mut amp, mut norm) = (0.0, 1.0, 0.0);
+            let mut r = ROTATION * q;
+            for k in 0..2u32 {
+                h += amp * (1.0 - simplex_grad(r, 5u32.wrapping_add(k * 7919)).0.abs());
+                norm += amp;
+                amp *= 0.5;
+                r = ROTATION * r * 2.03;
+            }
+            h / norm
+        };
+        let h = 1e-3;
+        let mut checked = 0;
+        for i in 0..300 {
+            let p = Vec3A::new(
+                i as f32 * 0.29 + 0.3,
+                i as f32 * 0.17 - 2.0,
+                (i % 5) as f32 * 0.61,
+            );
+            let g = ridged_grad(p, 2, 5);
+            let fd = Vec3A::new(
+                ridged(p + Vec3A::X * h) - ridged(p - Vec3A::X * h),
+                ridged(p + Vec3A::Y * h) - ridged(p - Vec3A::Y * h),
+                ridged(p + Vec3A::Z * h) - ridged(p - Vec3A::Z * h),
+            ) / (2.0 * h);
+            // Across a crease the difference quotient averages two slopes; skip those points.
+            let near_crease = (0..2u32).any(|k| {
+                let r = (0..=k).fold(
+                    ROTATION * p,
+                    |r, j| if j == 0 { r } else { ROTATION * r * 2.03 },
+                );
+                simplex_grad(r, 5u32.wrapping_add(k * 7919)).0.abs() < 0.05
+            });
+            if near_crease {
+                continue;
+            }
+            checked += 1;
+            assert!((fd - g).abs().max_element() < 3e-2, "{p}: {fd} vs {g}");
+        }
+        assert!(checked > 200, "only {checked} points off the creases");
     }
 
     #[test]
