@@ -35,6 +35,10 @@
 //! looks_per_scene = [1, 4]
 //! value_jitter = 0.4
 //!
+//! [photo]                  # each key turns one step on: crates/dataset/src/photo.rs
+//! exposure_ev = [-0.7, 0.7]
+//! jpeg_quality = [75, 95]
+//!
 //! [outputs]
 //! pointcloud = true
 //! meshes = "world"          # or "compact" (library shape + pose)
@@ -101,6 +105,8 @@ pub struct Config {
     pub outputs: OutputsSection,
     /// Looks of stones and fines, per-stone variation, fouling on the surface.
     pub appearance: crate::appearance::AppearanceSection,
+    /// Photographic variation of the colour images (all off by default).
+    pub photo: crate::photo::PhotoSection,
 }
 
 impl Default for Config {
@@ -118,6 +124,7 @@ impl Default for Config {
             annotate: AnnotateSection::default(),
             outputs: OutputsSection::default(),
             appearance: Default::default(),
+            photo: Default::default(),
         }
     }
 }
@@ -445,6 +452,7 @@ impl Config {
             ));
         }
         self.appearance.validate()?;
+        self.photo.validate()?;
         if !matches!(self.outputs.meshes.as_str(), "world" | "compact") {
             return Err(bad(
                 "outputs.meshes",

@@ -11,6 +11,7 @@ pub mod appearance;
 pub mod config;
 pub mod finalize;
 pub mod layout;
+pub mod photo;
 pub mod recipe;
 pub mod render_scene;
 pub mod run;

@@ -6,6 +6,7 @@ use ballast_core::SeedKey;
 use ballast_grading::Gradation;
 use ballast_render::light::LightingSpec;
 use ballast_render::material::procedural::RockLook;
+use ballast_render::photo::Photo;
 use serde::{Deserialize, Serialize};
 
 use crate::appearance::AppearanceRecipe;
@@ -36,6 +37,10 @@ pub struct SceneRecipe {
     pub lightings: Vec<LightingSpec>,
     /// Seed of the per-pixel samplers.
     pub render_seed: u64,
+    /// Photographic options of each lighting's image, in `lightings` order (empty in recipes
+    /// before the `[photo]` section: plain renders).
+    #[serde(default)]
+    pub photo: Vec<Photo>,
 }
 
 /// Texture-mixing strength for a gradation: r grows linearly with the 3/8 in. fouling index,
@@ -108,6 +113,9 @@ impl SceneRecipe {
             fines_look,
             mix_r,
             appearance,
+            photo: (0..lightings.len() as u64)
+                .map(|k| config.photo.sample(config.seed, index, k))
+                .collect(),
             lightings,
             render_seed: SeedKey::new(config.seed, index, "render").rng().next_u64(),
         })

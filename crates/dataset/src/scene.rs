@@ -271,7 +271,8 @@ pub fn generate_scene(
     let prepared = PreparedScene::build(&rs).map_err(|e| format!("render: {e}"))?;
     let out =
         render_setups(&prepared, &top, &setups, &settings).map_err(|e| format!("render: {e}"))?;
-    output::write_all(&out, &top, dir, "", config.outputs.rgb_exr, 0.0)
+    let photos = crate::photo::photos_of(&recipe, out.images.len());
+    output::write_all_photo(&out, &top, dir, "", config.outputs.rgb_exr, &photos)
         .map_err(|e| e.to_string())?;
     if !config.outputs.normal_exr {
         let _ = std::fs::remove_file(dir.join("normal.exr"));

@@ -57,6 +57,7 @@ pub mod light;
 pub mod material;
 pub mod output;
 pub mod passes;
+pub mod photo;
 pub mod render;
 pub mod sampler;
 pub mod scene;

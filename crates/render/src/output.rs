@@ -12,6 +12,7 @@ use serde::Serialize;
 use crate::camera::Camera;
 use crate::film::Film;
 use crate::passes::Passes;
+use crate::photo::{develop, Photo};
 use crate::render::RenderOutput;
 use crate::tonemap;
 use crate::{RenderError, Result};
@@ -128,13 +129,45 @@ pub fn write_all(
     linear_exr: bool,
     exposure_ev: f32,
 ) -> Result<Vec<PathBuf>> {
+    let photos: Vec<Photo> = out
+        .images
+        .iter()
+        .map(|_| Photo {
+            exposure_ev,
+            ..Photo::default()
+        })
+        .collect();
+    write_all_photo(out, camera, dir, suffix, linear_exr, &photos)
+}
+
+/// [`write_all`] with each image developed by [`crate::photo::develop`] with its entry of
+/// `photos` (one per image of `out`); the linear EXRs and the passes are written as rendered.
+pub fn write_all_photo(
+    out: &RenderOutput,
+    camera: &Camera,
+    dir: &Path,
+    suffix: &str,
+    linear_exr: bool,
+    photos: &[Photo],
+) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| werr(dir, e))?;
+    if photos.len() != out.images.len() {
+        return Err(werr(
+            dir,
+            format!(
+                "{} photo settings for {} images",
+                photos.len(),
+                out.images.len()
+            ),
+        ));
+    }
     let mut written = Vec::new();
     // Check ids first so a refused scene writes nothing misleading.
     let inst = instance_png(&out.passes)?;
-    for (name, film) in &out.images {
+    for ((name, film), photo) in out.images.iter().zip(photos) {
         let p = dir.join(format!("rgb_{name}{suffix}.png"));
-        film_to_srgb8(film, exposure_ev)
+        develop(film, &out.passes.depth, camera, photo)
+            .map_err(|e| werr(&p, e))?
             .save(&p)
             .map_err(|e| werr(&p, e))?;
         written.push(p);
