@@ -41,7 +41,7 @@ use crate::config::ConfigError;
 /// wet = 0.0               # moisture 0..1: darker, more saturated
 /// relief = 0.25           # slope of the fracture relief on stone faces (0 = flat facets)
 /// relief_scale = 0.3      # its feature size over the stone's size
-/// gap_fill_max = 0.9      # share of the deepest void surfaces under lodged fines at FI 23+
+/// gap_fill_max = 0.9      # share of the deepest void surfaces under lodged fines at FI 19+
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -77,8 +77,8 @@ pub struct AppearanceSection {
     pub relief: f64,
     /// Feature size of the fracture relief over the stone's size.
     pub relief_scale: f64,
-    /// Share of surface covered by fines lodged in the voids just above the fines surface at
-    /// FI >= 23 (linear from nothing at FI 7: clean ballast holds no fines in its voids).
+    /// Share of surface covered by fines lodged in the voids below the top stones at
+    /// FI >= 19 (linear from nothing at FI 7: clean ballast holds no fines in its voids).
     pub gap_fill_max: f64,
 }
 
@@ -336,7 +336,7 @@ impl AppearanceSection {
                 wet: self.wet,
                 relief: self.relief,
                 relief_scale: self.relief_scale,
-                gap_fill: self.gap_fill_max * ((fi_9_5 - 7.0) / 16.0).clamp(0.0, 1.0),
+                gap_fill: self.gap_fill_max * ((fi_9_5 - 7.0) / 12.0).clamp(0.0, 1.0),
             },
         ))
     }
@@ -361,9 +361,9 @@ pub struct StonePlace {
     pub burial: f64,
     /// Its size (volume-equivalent diameter), metres.
     pub size: f64,
-    /// World height of the fines surface under it, metres.
+    /// World height below which lodged fines cover their full share, metres.
     pub fines_level: f64,
-    /// Height above the fines surface over which lodged fines fade out, metres.
+    /// Height above `fines_level` over which lodged fines fade out, metres.
     pub gap_band: f64,
 }
 

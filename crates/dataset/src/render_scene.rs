@@ -216,15 +216,18 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
     };
     let key = SeedKey::new(recipe.seed, recipe.index, "appearance");
     let (top, d50) = top_and_median_size(pile.particles);
-    // Lodged fines fade out between the fines surface and the top of the pile, over at least a
-    // stone's size where the fines reach the top (a stone standing far out of the mud is
-    // cleaner on top than one that barely shows).
-    let band = |level: f64| (top - level).max(d50);
-    let mean_level = pile.fines.height.max(0.0);
+    // Lodged fines cover their full share in the voids more than a stone's size below the top
+    // of the pile (or below the fines surface where that is higher) and fade out toward the
+    // top, so the tops of the top stones stay cleanest. Measured from the fines surface alone
+    // they never showed at FI 14-30: that surface lies two or three stone sizes down in a dense
+    // pile, deeper than a camera sees into the gaps.
+    let full_below = |s: f64| s.max(top - d50);
+    let band = |level: f64| (top - level).max(0.5 * d50).max(1e-3);
+    let mean_level = full_below(pile.fines.height.max(0.0));
     let small = Material {
         gap_fill: a.gap_fill as f32,
         fines_level: mean_level as f32,
-        gap_band: band(mean_level).max(1e-3) as f32,
+        gap_band: band(mean_level) as f32,
         ..small
     };
     let mut materials = vec![rock, small, fines_mat];
@@ -233,11 +236,12 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
         let r = 0.5 * p.scale;
         let s = pile.fines.surface_at(p.translation[0], p.translation[1]);
         let burial = ((s - (p.translation[2] - r)) / (2.0 * r)).clamp(0.0, 1.0);
+        let level = full_below(s);
         let place = StonePlace {
             burial,
             size: p.scale,
-            fines_level: s,
-            gap_band: band(s),
+            fines_level: level,
+            gap_band: band(level),
         };
         stone.material(key.item(p.id as u64), place)
     }));

@@ -99,11 +99,12 @@ pub struct Material {
     /// Feature size of the fracture relief, metres (scaled to the particle: a few per facet).
     #[serde(default = "default_relief_size")]
     pub relief_size: f32,
-    /// Fines lodged in the voids: the largest share (0..1) of surface they cover, reached at
-    /// the fines surface and fading out over `gap_band` above it (0 = none).
+    /// Fines lodged in the voids: the largest share (0..1) of surface they cover, reached
+    /// below `fines_level` and fading out over `gap_band` above it (0 = none).
     #[serde(default)]
     pub gap_fill: f32,
-    /// World height of the fines surface under the object, metres.
+    /// World height below which lodged fines cover their full share (at most the fines
+    /// surface under the object), metres.
     #[serde(default)]
     pub fines_level: f32,
     /// Height above `fines_level` over which lodged fines fade out, metres.
@@ -324,9 +325,9 @@ impl PreparedMaterial {
         let lodged = if self.gap_fill > 0.0 {
             // Fines work up into the voids from their surface and lodge on ledges and in the
             // crevices between stones, so the deeper a point sits in a gap the more of it they
-            // cover; hardly any on steep or downward faces.
+            // cover; less on steep or downward faces.
             let t = (1.0 - (z - self.fines_level) * self.inv_gap_band).clamp(0.0, 1.0);
-            self.gap_fill * t * (0.35 + 0.65 * texture_mixing::upward_share(up))
+            self.gap_fill * t.sqrt() * (0.5 + 0.5 * texture_mixing::upward_share(up))
         } else {
             0.0
         };
