@@ -413,9 +413,8 @@ impl StoneLook<'_> {
             tint,
             // Stones differ in how much dust they hold (shape of the top face, exposure, how
             // recently traffic or rain disturbed them): fouled ballast shows caked and nearly
-            // clean stones side by side. With only +-40 % between stones every fouled stone
-            // became the same mix of rock and fines, and the between-stone luminance CV fell
-            // to 0.15-0.17 at fi39 (real gravel 0.20-0.33).
+            // clean stones side by side. (This does not raise the between-stone luminance CV
+            // at fi39: measured 0.163 -> 0.158 on the paper scene of tests/appearance.rs.)
             dust: (a.dust * (0.15 + 1.7 * dust_u)).clamp(0.0, 1.0) as f32,
             wet: a.wet as f32,
             // Fracture steps a few per facet whatever the stone's size: a 60 mm stone at
