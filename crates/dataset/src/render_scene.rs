@@ -9,7 +9,7 @@ use ballast_shapes::Library;
 
 use ballast_core::SeedKey;
 
-use crate::appearance::StoneLook;
+use crate::appearance::{StoneLook, StonePlace};
 use crate::recipe::SceneRecipe;
 
 /// Material indices used by [`build`]. The scene's primary rock look without per-stone
@@ -28,6 +28,22 @@ fn transform(p: &Particle) -> Transform {
         translation: p.translation.map(|v| v as f32),
         scale: p.scale as f32,
     }
+}
+
+/// The height of the pile's top (90th percentile of the coarse particles' tops) and the
+/// median particle size, metres (0 for an empty pile).
+fn top_and_median_size(particles: &[Particle]) -> (f64, f64) {
+    if particles.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mut tops: Vec<f64> = particles
+        .iter()
+        .map(|p| p.translation[2] + 0.5 * p.scale)
+        .collect();
+    let mut sizes: Vec<f64> = particles.iter().map(|p| p.scale).collect();
+    tops.sort_by(f64::total_cmp);
+    sizes.sort_by(f64::total_cmp);
+    (tops[tops.len() * 9 / 10], sizes[sizes.len() / 2])
 }
 
 /// The render scene of `pile`. Coarse particles carry their ids (1..N) into the instance pass;
@@ -199,13 +215,35 @@ pub fn build_parts(pile: &PileParts, lib: &Library, recipe: &SceneRecipe) -> Ren
         mix_r: recipe.mix_r,
     };
     let key = SeedKey::new(recipe.seed, recipe.index, "appearance");
+    let (top, d50) = top_and_median_size(pile.particles);
+    // Lodged fines cover their full share in the voids more than a stone's size below the top
+    // of the pile (or below the fines surface where that is higher) and fade out toward the
+    // top, so the tops of the top stones stay cleanest. Measured from the fines surface alone
+    // they never showed at FI 14-30: that surface lies two or three stone sizes down in a dense
+    // pile, deeper than a camera sees into the gaps.
+    let full_below = |s: f64| s.max(top - d50);
+    let band = |level: f64| (top - level).max(0.5 * d50).max(1e-3);
+    let mean_level = full_below(pile.fines.height.max(0.0));
+    let small = Material {
+        gap_fill: a.gap_fill as f32,
+        fines_level: mean_level as f32,
+        gap_band: band(mean_level) as f32,
+        ..small
+    };
     let mut materials = vec![rock, small, fines_mat];
     materials.extend(pile.particles.iter().map(|p| {
         // Share of the stone's height (its volume-equivalent diameter) below the fines surface.
         let r = 0.5 * p.scale;
         let s = pile.fines.surface_at(p.translation[0], p.translation[1]);
         let burial = ((s - (p.translation[2] - r)) / (2.0 * r)).clamp(0.0, 1.0);
-        stone.material(key.item(p.id as u64), burial)
+        let level = full_below(s);
+        let place = StonePlace {
+            burial,
+            size: p.scale,
+            fines_level: level,
+            gap_band: band(level),
+        };
+        stone.material(key.item(p.id as u64), place)
     }));
     RenderScene {
         container,
