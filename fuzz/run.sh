@@ -66,11 +66,16 @@ run_one() {
     return
   fi
   local log="target/fuzz-logs/$t.log"
-  if nice -n "$niceness" "$bin/$t" "target/fuzz-corpus/$t" "fuzz/corpus/$t" -max_total_time="$secs" \
+  # CPU seconds (user + sys) of the run, from bash's `time`: wall time says little on a busy
+  # machine, and the issue counts CPU-hours.
+  local TIMEFORMAT="%U %S"
+  local cpu
+  if { time nice -n "$niceness" "$bin/$t" "target/fuzz-corpus/$t" "fuzz/corpus/$t" -max_total_time="$secs" \
     -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 \
-    -artifact_prefix="target/fuzz-artifacts/$t/" >"$log" 2>&1; then
+    -artifact_prefix="target/fuzz-artifacts/$t/" >"$log" 2>&1; } 2>"$log.cpu"; then
+    cpu=$(awk '{printf "%.0f", $1 + $2}' "$log.cpu")
     echo "fuzz $t: ok, $(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$') executions," \
-      "$(grep -o 'cov: [0-9]*' "$log" | tail -1)"
+      "$(grep -o 'cov: [0-9]*' "$log" | tail -1), $cpu CPU-s"
   else
     echo "fuzz $t: FAILED (log $log, input in target/fuzz-artifacts/$t/)"
     grep -E "panicked|ERROR|SUMMARY" "$log" | head -5
