@@ -10,6 +10,7 @@
 pub mod appearance;
 pub mod config;
 pub mod finalize;
+pub mod generate;
 pub mod layout;
 pub mod recipe;
 pub mod render_scene;
@@ -18,6 +19,7 @@ pub mod saved;
 pub mod scene;
 pub mod shard;
 
+pub use generate::{generate, GenerateError, GenerateReport, GenerateRequest, Progress};
 pub use layout::{DatasetLayout, COMPLETE_MARKER};
 pub use run::{run_scenes, RunReport, SceneOutcome};
 pub use shard::Shard;

@@ -171,3 +171,19 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
         render,
     })
 }
+
+/// The lightings and sampler seed a render job uses when none are given: a generated scene's
+/// own (so a re-render at its dataset's resolution and spp reproduces its images byte for
+/// byte), else sun, overcast and shade with seed 0.
+pub fn default_lightings_and_seed(
+    saved: Option<&SavedScene>,
+) -> (Vec<ballast_render::light::LightingSpec>, u64) {
+    match saved {
+        Some(s) => (s.recipe.lightings.clone(), s.recipe.render_seed),
+        None => (
+            ballast_render::light::LightingSpec::parse_list("sun,overcast,shade")
+                .unwrap_or_default(),
+            0,
+        ),
+    }
+}

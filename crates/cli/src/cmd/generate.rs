@@ -1,16 +1,16 @@
-//! `ballast-synth generate`: the main job. Config, CLI overrides, the scene plan, the
-//! parallel resumable driver, and finalize.
+//! `ballast-synth generate`: the main job. The arguments become a
+//! [`GenerateRequest`]; the run itself is `ballast_dataset::generate`, shared with Python.
 
+use std::collections::HashMap;
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
+use std::sync::Mutex;
 
-use anyhow::{bail, Context};
-use ballast_dataset::config::Config;
-use ballast_dataset::finalize::finalize;
-use ballast_dataset::scene::generate_scene;
-use ballast_dataset::{run_scenes, DatasetLayout, SceneOutcome, Shard};
-use ballast_grading::{Gradation, GradationSpec};
+use ballast_dataset::generate::{
+    generate, resolve_config, set_threads, ConfigSource, GenerateRequest, LogProgress, Overrides,
+    Progress,
+};
+use ballast_dataset::{DatasetLayout, Shard};
 
 /// Generate a dataset (with no arguments: a small one on the built-in defaults).
 #[derive(clap::Args)]
@@ -52,36 +52,6 @@ pub struct Args {
     finalize: bool,
 }
 
-fn resolved_config(a: &Args) -> anyhow::Result<(Config, PathBuf)> {
-    let (mut c, base) = match &a.config {
-        Some(p) => (
-            Config::load(p)?,
-            p.parent().map(Path::to_path_buf).unwrap_or_default(),
-        ),
-        None => (Config::default(), PathBuf::from(".")),
-    };
-    if let Some(n) = a.scenes {
-        c.scenes_per_gradation = n;
-    }
-    if let Some(fis) = &a.fi {
-        c.gradations = fis
-            .iter()
-            .map(|f| GradationSpec::Named(format!("fi{f}")))
-            .collect();
-    }
-    if let Some(s) = a.seed {
-        c.seed = s;
-    }
-    if let Some(r) = a.resolution {
-        c.render.resolution = r;
-    }
-    if let Some(s) = a.spp {
-        c.render.spp = s;
-    }
-    c.validate()?;
-    Ok((c, base))
-}
-
 /// The shard from the flag, else the scheduler's environment, else all scenes.
 fn shard_of(a: &Args) -> anyhow::Result<Shard> {
     if let Some(s) = &a.shard {
@@ -90,147 +60,110 @@ fn shard_of(a: &Args) -> anyhow::Result<Shard> {
     Ok(Shard::from_env(|k| std::env::var(k).ok(), a.shards)?.unwrap_or(Shard::ALL))
 }
 
-/// Writes the resolved config, or checks that a dataset already there was made with the
-/// same one (resuming or sharding with another config would mix incompatible scenes).
-fn pin_config(layout: &DatasetLayout, c: &Config) -> anyhow::Result<()> {
-    let path = layout.root.join("config.toml");
-    let text = c.to_toml();
-    match std::fs::read_to_string(&path) {
-        Ok(old) if old == text => Ok(()),
-        Ok(_) => bail!(
-            "{}: this dataset was made with another config; use a new --out folder or the same settings",
-            path.display()
-        ),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            ballast_dataset::layout::write_atomic(&path, text.as_bytes())?;
-            Ok(())
-        }
-        Err(e) => Err(e).with_context(|| path.display().to_string()),
-    }
+/// A terminal gets a bar over the scenes and a spinner per scene in flight naming its stage;
+/// logs get one plain line per stage and per finished scene ([`LogProgress`]).
+struct TerminalProgress {
+    multi: indicatif::MultiProgress,
+    bar: Mutex<Option<indicatif::ProgressBar>>,
+    spinners: Mutex<HashMap<String, indicatif::ProgressBar>>,
 }
 
-fn manifest_extra(c: &Config) -> serde_json::Value {
-    serde_json::json!({
-        "tool": { "name": "ballast-synth", "version": env!("CARGO_PKG_VERSION") },
-        "seed": c.seed,
-        "config": c,
-    })
-}
-
-/// Runs the subcommand.
-pub fn run(a: Args) -> anyhow::Result<()> {
-    let (config, base) = resolved_config(&a)?;
-    if let Some(t) = a.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t.max(1))
-            .build_global()
-            .context("setting the thread count")?;
+impl Progress for TerminalProgress {
+    fn note(&self, line: &str) {
+        eprintln!("{line}");
     }
-    let layout = DatasetLayout::new(&a.out);
-    let ids = config.scene_ids();
-    if a.finalize {
-        let table = finalize(&layout, &ids, manifest_extra(&config))?;
-        print_table(&layout, &table);
-        return Ok(());
-    }
-    let shard = shard_of(&a)?;
-    let gradations: Vec<Gradation> = config
-        .gradations
-        .iter()
-        .map(|g| g.resolve(&base))
-        .collect::<Result<_, _>>()?;
-    layout.prepare()?;
-    pin_config(&layout, &config)?;
-    let t0 = Instant::now();
-    let library =
-        ballast_dataset::saved::library_for(&config, &base).map_err(anyhow::Error::msg)?;
-    let owned = (0..ids.len() as u64).filter(|&i| shard.owns(i)).count();
-    eprintln!(
-        "generating {owned} of {} scenes (shard {shard}) into {} with {} shapes",
-        ids.len(),
-        a.out.display(),
-        library.len()
-    );
-    // A terminal gets a bar over the scenes and a spinner per scene in flight naming its
-    // stage; logs get one plain line per stage and per finished scene.
-    let multi = std::io::stderr()
-        .is_terminal()
-        .then(indicatif::MultiProgress::new);
-    let bar = multi.as_ref().map(|m| {
-        let b = m.add(indicatif::ProgressBar::new(owned as u64));
+    fn planned(&self, scenes: usize) {
+        let b = self.multi.add(indicatif::ProgressBar::new(scenes as u64));
         b.set_style(
             indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} scenes  {elapsed}")
                 .expect("valid template"),
         );
-        b
-    });
-    let spg = config.scenes_per_gradation as u64;
-    let workers = a.threads.unwrap_or_else(rayon::current_num_threads);
-    let report = run_scenes(&layout, &ids, shard, workers, |index, id, dir| {
-        let ts = Instant::now();
-        let spinner = multi.as_ref().map(|m| {
-            let s = m.add(indicatif::ProgressBar::new_spinner());
-            s.enable_steady_tick(std::time::Duration::from_millis(200));
-            s
-        });
-        let stage = |name: &str| match &spinner {
-            Some(s) => s.set_message(format!("{id}: {name}")),
-            None => eprintln!("scene {id}: {name}"),
-        };
-        let g = &gradations[(index / spg) as usize];
-        let result = generate_scene(&config, &library, g, index, id, dir, &stage);
-        if let Some(s) = &spinner {
+        *self.bar.lock().expect("no panics while held") = Some(b);
+    }
+    fn scene_started(&self, id: &str) {
+        let s = self.multi.add(indicatif::ProgressBar::new_spinner());
+        s.enable_steady_tick(std::time::Duration::from_millis(200));
+        self.spinners
+            .lock()
+            .expect("no panics while held")
+            .insert(id.to_string(), s);
+    }
+    fn stage(&self, id: &str, stage: &str) {
+        if let Some(s) = self.spinners.lock().expect("no panics while held").get(id) {
+            s.set_message(format!("{id}: {stage}"));
+        }
+    }
+    fn scene_finished(&self, id: &str, line: Option<&str>) {
+        if let Some(s) = self
+            .spinners
+            .lock()
+            .expect("no panics while held")
+            .remove(id)
+        {
             s.finish_and_clear();
         }
-        let s = result?;
-        let line = format!(
-            "scene {id}: {} particles, {} masks over {} images, FI {:.1} (target {:.1}), {:.1} s",
-            s.particles,
-            s.instances_2d,
-            s.images,
-            s.realised_fi_9_5,
-            s.target_fi_9_5,
-            ts.elapsed().as_secs_f64()
-        );
-        match (&multi, &bar) {
-            (Some(m), Some(b)) => {
-                let _ = m.println(line);
+        if let Some(l) = line {
+            let _ = self.multi.println(l);
+            if let Some(b) = self.bar.lock().expect("no panics while held").as_ref() {
                 b.inc(1);
             }
-            _ => eprintln!("{line}"),
         }
-        Ok(())
-    });
-    if let Some(b) = &bar {
-        b.finish_and_clear();
     }
-    let report = report?;
-    eprintln!(
-        "{} scenes generated, {} already complete, in {:.1} s",
-        report.count(SceneOutcome::Generated),
-        report.count(SceneOutcome::Skipped),
-        t0.elapsed().as_secs_f64()
-    );
-    let busy: Vec<&str> = report
-        .scenes
-        .iter()
-        .filter(|s| s.1 == SceneOutcome::Busy)
-        .map(|s| s.0.as_str())
-        .collect();
-    if !busy.is_empty() {
-        eprintln!(
-            "{} scenes left alone: another live process is generating them ({})",
-            busy.len(),
-            busy.join(", ")
-        );
+}
+
+impl TerminalProgress {
+    fn finish(&self) {
+        if let Some(b) = self.bar.lock().expect("no panics while held").take() {
+            b.finish_and_clear();
+        }
     }
-    if ids.iter().all(|id| layout.is_complete(id)) {
-        let table = finalize(&layout, &ids, manifest_extra(&config))?;
-        print_table(&layout, &table);
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let config = match &a.config {
+        Some(p) => ConfigSource::File(p.clone()),
+        None => ConfigSource::Default,
+    };
+    let overrides = Overrides {
+        scenes: a.scenes,
+        fi: a.fi.clone(),
+        seed: a.seed,
+        resolution: a.resolution,
+        spp: a.spp,
+    };
+    // The config is checked before anything else happens (the thread pool, the shard).
+    resolve_config(&config, &overrides)?;
+    if let Some(t) = a.threads {
+        set_threads(t)?;
+    }
+    let shard = if a.finalize {
+        Shard::ALL
     } else {
-        eprintln!(
-            "other shards' scenes are still missing; run `generate --finalize` when all are done"
-        );
+        shard_of(&a)?
+    };
+    let request = GenerateRequest {
+        config,
+        overrides,
+        out: a.out.clone(),
+        shard,
+        workers: a.threads.unwrap_or_else(rayon::current_num_threads),
+        finalize_only: a.finalize,
+    };
+    let report = if std::io::stderr().is_terminal() {
+        let p = TerminalProgress {
+            multi: indicatif::MultiProgress::new(),
+            bar: Mutex::new(None),
+            spinners: Mutex::new(HashMap::new()),
+        };
+        let r = generate(&request, &p);
+        p.finish();
+        r
+    } else {
+        generate(&request, &LogProgress)
+    }?;
+    if let Some(table) = &report.table {
+        print_table(&DatasetLayout::new(&a.out), table);
     }
     Ok(())
 }

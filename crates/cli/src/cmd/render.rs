@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use ballast_dataset::saved::{is_saved_scene, load_saved_scene};
+use ballast_dataset::saved::{default_lightings_and_seed, is_saved_scene, load_saved_scene};
 use ballast_render::integrator::PathSettings;
 use ballast_render::job::{run_job, run_job_on, RenderJob, TextureFolders, Views};
 use ballast_render::light::LightingSpec;
@@ -88,15 +88,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         None
     };
-    let lightings = match (&args.lighting, &saved) {
-        (Some(l), _) => LightingSpec::parse_list(l).context("--lighting")?,
-        (None, Some(s)) => s.recipe.lightings.clone(),
-        (None, None) => LightingSpec::parse_list("sun,overcast,shade").expect("valid list"),
+    let (own_lightings, own_seed) = default_lightings_and_seed(saved.as_ref());
+    let lightings = match &args.lighting {
+        Some(l) => LightingSpec::parse_list(l).context("--lighting")?,
+        None => own_lightings,
     };
-    let seed = args
-        .seed
-        .or(saved.as_ref().map(|s| s.recipe.render_seed))
-        .unwrap_or(0);
+    let seed = args.seed.unwrap_or(own_seed);
     let job = RenderJob {
         scene: args.scene.clone(),
         out: args.out.clone(),
