@@ -25,7 +25,9 @@ for img in coco.loadImgs(coco.getImgIds()):
     inst = np.array(Image.open(os.path.join(scene_dir, "instance.png")))
     assert inst.dtype in (np.uint16, np.int32, np.uint32), inst.dtype
     assert inst.shape == (img["height"], img["width"])
-    assert os.path.isfile(os.path.normpath(os.path.join(root, "coco", img["file_name"]))), img["file_name"]
+    # file_name is relative to the dataset folder (the image root), with no "..".
+    assert ".." not in img["file_name"].split("/"), img["file_name"]
+    assert os.path.isfile(os.path.join(root, img["file_name"])), img["file_name"]
     for ann in coco.loadAnns(coco.getAnnIds(imgIds=[img["id"]])):
         want = (inst == ann["particle_id"]).astype(np.uint8)
         got = coco.annToMask(ann)

@@ -1,5 +1,5 @@
-//! Image paths inside COCO files: `file_name` is relative to the folder of the COCO file, so a
-//! dataset folder can be moved as a whole. Paths are compared lexically (after making them
+//! Image paths inside COCO files: `file_name` is relative to the COCO file's image root
+//! ([`image_root`]), so a dataset folder can be moved as a whole. Paths are compared lexically (after making them
 //! absolute and resolving `.`/`..`), because images may not exist yet when a file is written.
 
 use std::path::{Component, Path, PathBuf};
@@ -40,7 +40,30 @@ pub fn relative_file_name(file: &Path, dir: &Path) -> String {
     parts.join("/")
 }
 
-/// Where `file_name` of a COCO file in folder `coco_dir` points.
+/// The folder the `file_name`s of the COCO file `coco_file` are relative to.
+///
+/// A generated dataset keeps its COCO files in `<dataset>/coco/` and names images from the
+/// dataset folder (`scenes/<id>/rgb_sun.png`): tools that join every `file_name` to one image
+/// root (Detectron2, MMDetection, FiftyOne) are given `<dataset>` and meet no `..`, which some
+/// refuse. So a COCO file directly inside a folder named `coco` has that folder's parent as
+/// its image root, and any other COCO file its own folder. The rule is lexical, so writers
+/// (merge, split, imports) and readers agree before any image exists.
+pub fn image_root(coco_file: &Path) -> PathBuf {
+    let dir = match coco_file.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if dir.file_name().is_some_and(|n| n == "coco") {
+        match dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        }
+    } else {
+        dir
+    }
+}
+
+/// Where `file_name` of a COCO file with image root `coco_dir` ([`image_root`]) points.
 pub fn resolve_file_name(file_name: &str, coco_dir: &Path) -> PathBuf {
     let p = Path::new(file_name);
     if p.is_absolute() {
@@ -67,6 +90,25 @@ mod tests {
         assert_eq!(
             resolve_file_name("../a/x.png", Path::new("/d/b")),
             PathBuf::from("/d/a/x.png")
+        );
+    }
+
+    #[test]
+    fn a_datasets_coco_folder_names_images_from_the_dataset_root() {
+        assert_eq!(
+            image_root(Path::new("/d/ds/coco/annotations.json")),
+            PathBuf::from("/d/ds")
+        );
+        assert_eq!(
+            image_root(Path::new("coco/annotations.json")),
+            PathBuf::from(".")
+        );
+        assert_eq!(image_root(Path::new("/d/train.json")), PathBuf::from("/d"));
+        assert_eq!(image_root(Path::new("train.json")), PathBuf::from("."));
+        let root = image_root(Path::new("/d/ds/coco/annotations.json"));
+        assert_eq!(
+            relative_file_name(Path::new("/d/ds/scenes/s0/rgb_sun.png"), &root),
+            "scenes/s0/rgb_sun.png"
         );
     }
 }

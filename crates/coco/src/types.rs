@@ -41,7 +41,8 @@ pub struct Dataset {
 pub struct Image {
     /// Unique image id.
     pub id: u64,
-    /// Path of the image file, relative to the COCO file's folder (or absolute).
+    /// Path of the image file, relative to the COCO file's image root (its folder, or for a
+    /// dataset's `coco/` files the dataset folder; see [`crate::paths::image_root`]) or absolute.
     pub file_name: String,
     /// Width in pixels.
     pub width: u32,

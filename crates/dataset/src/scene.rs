@@ -359,7 +359,9 @@ pub fn generate_scene(
         extra.insert("gradation".into(), json!(gradation.name));
         images.push(Image {
             id: iid,
-            file_name: format!("../scenes/{id}/rgb_{name}.png"),
+            // Relative to the dataset folder, the image root of `coco/annotations.json`
+            // (ballast_coco::paths::image_root): no `..` for tools that refuse it.
+            file_name: format!("scenes/{id}/rgb_{name}.png"),
             width: res,
             height: res,
             extra,

@@ -97,11 +97,10 @@ enum Action {
     },
 }
 
+/// The folder `file_name`s of the COCO file `p` are relative to (a dataset's `coco/` files
+/// name images from the dataset folder).
 fn dir_of(p: &Path) -> PathBuf {
-    match p.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    }
+    ballast_coco::paths::image_root(p)
 }
 
 fn save(ds: &Dataset, out: &Path) -> anyhow::Result<()> {
