@@ -165,15 +165,8 @@ pub fn fuse(
 pub fn write_ply(path: &Path, points: &[Point]) -> Result<(), AnnotateError> {
     let f = std::fs::File::create(path).map_err(|e| write_err(path, e))?;
     let mut w = std::io::BufWriter::new(f);
-    let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment ballast-synth fused point cloud; metres, z up\n\
-         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-         property uchar red\nproperty uchar green\nproperty uchar blue\n\
-         property float nx\nproperty float ny\nproperty float nz\n\
-         property int particle_id\nend_header\n",
-        points.len()
-    );
-    let mut buf = Vec::with_capacity(header.len() + points.len() * 31);
+    let header = ply_header(points.len());
+    let mut buf = Vec::with_capacity(header.len() + points.len() * PLY_POINT_BYTES);
     buf.extend_from_slice(header.as_bytes());
     for p in points {
         for c in p.xyz {
@@ -190,9 +183,103 @@ pub fn write_ply(path: &Path, points: &[Point]) -> Result<(), AnnotateError> {
         .map_err(|e| write_err(path, e))
 }
 
+/// The header [`write_ply`] writes before `count` points.
+fn ply_header(count: usize) -> String {
+    format!(
+        "ply\nformat binary_little_endian 1.0\ncomment ballast-synth fused point cloud; metres, z up\n\
+         element vertex {count}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\n\
+         property float nx\nproperty float ny\nproperty float nz\n\
+         property int particle_id\nend_header\n"
+    )
+}
+
+/// Bytes per point in [`write_ply`]'s body.
+const PLY_POINT_BYTES: usize = 31;
+
+/// Reads a cloud written by [`write_ply`] (its exact header and layout; other PLY files are
+/// refused with the reason). A reader of files that may come from elsewhere: the point count
+/// is checked against the file's length before anything is allocated.
+pub fn read_ply(path: &Path) -> Result<Vec<Point>, AnnotateError> {
+    let bytes = std::fs::read(path).map_err(|e| write_err(path, e))?;
+    let end = b"end_header\n";
+    let head_len = bytes
+        .windows(end.len())
+        .take(4096)
+        .position(|w| w == end)
+        .map(|p| p + end.len())
+        .ok_or_else(|| {
+            write_err(
+                path,
+                "not a PLY file with an end_header line in its first 4 KiB",
+            )
+        })?;
+    let head = std::str::from_utf8(&bytes[..head_len])
+        .map_err(|_| write_err(path, "PLY header is not text"))?;
+    let count: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|n| n.trim().parse().ok())
+        .ok_or_else(|| write_err(path, "PLY header has no `element vertex N` line"))?;
+    if head != ply_header(count) {
+        return Err(write_err(
+            path,
+            "not a ballast-synth point cloud (expected binary little-endian x y z red green blue nx ny nz particle_id)",
+        ));
+    }
+    let body = &bytes[head_len..];
+    if count.checked_mul(PLY_POINT_BYTES) != Some(body.len()) {
+        return Err(write_err(
+            path,
+            format!(
+                "header says {count} points ({} bytes) but the body has {} bytes",
+                count.saturating_mul(PLY_POINT_BYTES),
+                body.len()
+            ),
+        ));
+    }
+    let f32_at = |b: &[u8], i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    Ok(body
+        .chunks_exact(PLY_POINT_BYTES)
+        .map(|b| Point {
+            xyz: [f32_at(b, 0), f32_at(b, 4), f32_at(b, 8)],
+            rgb: [b[12], b[13], b[14]],
+            normal: [f32_at(b, 15), f32_at(b, 19), f32_at(b, 23)],
+            particle_id: i32::from_le_bytes([b[27], b[28], b[29], b[30]]),
+        })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_written_cloud_reads_back_exactly_and_a_truncated_one_is_refused() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("c.ply");
+        let pts: Vec<Point> = (0..5)
+            .map(|i| Point {
+                xyz: [i as f32 * 0.1, -0.25, 1e-3 * i as f32],
+                rgb: [i as u8, 200, 255 - i as u8],
+                normal: [0.0, 0.6, 0.8],
+                particle_id: i - 1,
+            })
+            .collect();
+        write_ply(&p, &pts).unwrap();
+        let back = read_ply(&p).unwrap();
+        assert_eq!(back.len(), 5);
+        for (a, b) in pts.iter().zip(&back) {
+            assert_eq!(
+                (a.xyz, a.rgb, a.normal, a.particle_id),
+                (b.xyz, b.rgb, b.normal, b.particle_id)
+            );
+        }
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 3]).unwrap();
+        let e = read_ply(&p).unwrap_err().to_string();
+        assert!(e.contains("c.ply") && e.contains("5 points"), "{e}");
+    }
 
     #[test]
     fn a_flat_floor_unprojects_onto_z0_with_upward_normals() {

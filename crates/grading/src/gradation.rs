@@ -20,6 +20,33 @@ pub struct Gradation {
 }
 
 impl Gradation {
+    /// The sieve table, the curve's points, the coarse median and the fouling indices as JSON
+    /// (`gradation show --json`, Python's `gradation`); sizes in mm, passing in percent.
+    pub fn to_json(&self) -> serde_json::Value {
+        let sieves: Vec<_> = SIEVES
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "sieve": s.label,
+                    "size_mm": s.size * 1e3,
+                    "passing_percent": self.passing(s.size),
+                })
+            })
+            .collect();
+        let points: Vec<_> = self
+            .points
+            .iter()
+            .map(|&(s, p)| serde_json::json!({"size_mm": s * 1e3, "passing_percent": p}))
+            .collect();
+        serde_json::json!({
+            "name": self.name,
+            "sieves": sieves,
+            "points": points,
+            "coarse_median_mm": self.coarse_median().map(|d| d * 1e3),
+            "indices": self.indices(),
+        })
+    }
+
     /// Builds a gradation from `(size m, % passing)` points in any order, validating it.
     pub fn new(name: impl Into<String>, mut points: Vec<(f64, f64)>) -> Result<Self, GradingError> {
         let name = name.into();

@@ -41,7 +41,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     .with_context(|| format!("drawing gradation '{}'", g.name))?;
             }
             if json {
-                println!("{}", serde_json::to_string_pretty(&to_json(&g))?);
+                println!("{}", serde_json::to_string_pretty(&g.to_json())?);
             } else {
                 print_table(&g);
             }
@@ -61,31 +61,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Ok(())
         }
     }
-}
-
-fn to_json(g: &Gradation) -> serde_json::Value {
-    let sieves: Vec<_> = SIEVES
-        .iter()
-        .map(|s| {
-            serde_json::json!({
-                "sieve": s.label,
-                "size_mm": s.size * 1e3,
-                "passing_percent": g.passing(s.size),
-            })
-        })
-        .collect();
-    let points: Vec<_> = g
-        .points
-        .iter()
-        .map(|&(s, p)| serde_json::json!({"size_mm": s * 1e3, "passing_percent": p}))
-        .collect();
-    serde_json::json!({
-        "name": g.name,
-        "sieves": sieves,
-        "points": points,
-        "coarse_median_mm": g.coarse_median().map(|d| d * 1e3),
-        "indices": g.indices(),
-    })
 }
 
 fn print_table(g: &Gradation) {
