@@ -1,0 +1,122 @@
+"""ballast-synth from Python: generate synthetic railroad-ballast datasets, read them as numpy
+arrays, evaluate detections, and (with the ``[torch]`` extra) train on them with PyTorch.
+
+Everything here calls the same Rust library as the ``ballast-synth`` command line, so the same
+config gives the same bytes from either, and errors carry the same message.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Optional, Sequence, Tuple, Union
+
+from . import _native
+from ._native import BallastError
+from .dataset import Dataset, Scene, image_root
+
+__all__ = [
+    "BallastError",
+    "Dataset",
+    "Scene",
+    "__version__",
+    "evaluate",
+    "generate",
+    "gradation",
+    "image_root",
+    "morph",
+]
+
+__version__: str = _native.__version__
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def generate(
+    config: Union[None, PathLike, Mapping[str, Any]] = None,
+    out: PathLike = "ballast-dataset",
+    *,
+    scenes: Optional[int] = None,
+    seed: Optional[int] = None,
+    fi: Optional[Sequence[int]] = None,
+    resolution: Optional[int] = None,
+    spp: Optional[int] = None,
+    shard: Optional[str] = None,
+    threads: Optional[int] = None,
+    progress: bool = True,
+    finalize: bool = False,
+) -> dict[str, Any]:
+    """Generates (or resumes) the dataset ``out``, like ``ballast-synth generate``.
+
+    ``config`` is a TOML file path, a dict with the TOML file's structure (relative paths in it
+    resolve against the current directory), or ``None`` for the built-in defaults. ``scenes``
+    (per gradation), ``seed``, ``fi`` (the paper's gradations by fouling index), ``resolution``
+    and ``spp`` override the config as the CLI flags do; ``shard`` is ``"K/N"`` (default: all
+    scenes). ``threads`` sizes the worker pool once per process. ``progress`` prints one line
+    per stage and scene on stderr. The GIL is released while the scenes are made.
+
+    Returns the run report: the scene ids generated, skipped (already complete) and busy
+    (another process is on them), the per-gradation table once the dataset is finalized, and
+    the seconds taken. Raises :class:`BallastError` with the CLI's message on bad input; the
+    scenes completed before a failure stay on disk and a re-run resumes.
+    """
+    kwargs: dict[str, Any] = {}
+    if isinstance(config, Mapping):
+        kwargs["config_json"] = json.dumps(config)
+    elif config is not None:
+        kwargs["config_path"] = os.fspath(config)
+    report = _native.generate(
+        os.fspath(out),
+        scenes=scenes,
+        fi=list(fi) if fi is not None else None,
+        seed=seed,
+        resolution=resolution,
+        spp=spp,
+        shard=shard,
+        threads=threads,
+        progress=progress,
+        finalize=finalize,
+        **kwargs,
+    )
+    result: dict[str, Any] = json.loads(report)
+    return result
+
+
+def morph(path: PathLike, unit: str = "m") -> dict[str, Any]:
+    """Morphology of a mesh file (PLY, STL, OBJ), lengths in ``unit`` (mm, cm, m, in): volume,
+    area, equivalent diameter, Feret box a <= b <= c, flatness-elongation ratio, sphericity,
+    angularity and convexity, as ``ballast-synth morph --json`` reports it."""
+    result: dict[str, Any] = json.loads(_native.morph(os.fspath(path), unit))
+    return result
+
+
+def gradation(name: str) -> dict[str, Any]:
+    """A gradation: a preset (``fi7`` ... ``fi39``, ``arema4a``, ...), a fouled mix
+    (``arema4a+fi25``) or a TOML file, with its sieve table and fouling indices."""
+    result: dict[str, Any] = json.loads(_native.gradation(name))
+    return result
+
+
+def evaluate(
+    gt: PathLike,
+    dt: Union[PathLike, Sequence[Mapping[str, Any]]],
+    iou_type: str = "segm",
+    max_dets: Tuple[int, int, int] = (1, 10, 100),
+    area_rng: Tuple[float, float] = (1024.0, 9216.0),
+) -> dict[str, Any]:
+    """COCO evaluation of detections against the ground-truth file ``gt``, equal to
+    pycocotools' ``COCOeval`` (``stats`` in its order), plus ``mAP``, ``mAR`` and ``F1``.
+
+    ``dt`` is a results file or a list of results (pycocotools ``loadRes`` format);
+    ``iou_type`` is ``"segm"`` or ``"bbox"``."""
+    if isinstance(dt, (str, os.PathLike)):
+        text = _native.evaluate(os.fspath(gt), os.fspath(dt), iou_type, max_dets, area_rng)
+    else:
+        with tempfile.TemporaryDirectory() as d:
+            p = Path(d) / "results.json"
+            p.write_text(json.dumps(list(dt)))
+            text = _native.evaluate(os.fspath(gt), str(p), iou_type, max_dets, area_rng)
+    result: dict[str, Any] = json.loads(text)
+    return result

@@ -1,0 +1,43 @@
+"""Type stubs of the native module (crates/python/src/lib.rs)."""
+
+import os
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+__version__: str
+
+class BallastError(Exception):
+    """An error of ballast-synth: one line naming the file, key or value at fault."""
+
+def run_cli(argv: Sequence[str]) -> int: ...
+def generate(
+    out: str,
+    config_path: Optional[str] = ...,
+    config_json: Optional[str] = ...,
+    base: Optional[str] = ...,
+    scenes: Optional[int] = ...,
+    fi: Optional[List[int]] = ...,
+    seed: Optional[int] = ...,
+    resolution: Optional[int] = ...,
+    spp: Optional[int] = ...,
+    shard: Optional[str] = ...,
+    threads: Optional[int] = ...,
+    progress: bool = ...,
+    finalize: bool = ...,
+) -> str: ...
+def morph(path: str, unit: str = ...) -> str: ...
+def gradation(name: str, base: Optional[str] = ...) -> str: ...
+def evaluate(
+    gt: str,
+    dt: str,
+    iou_type: str = ...,
+    max_dets: Tuple[int, int, int] = ...,
+    area_rng: Tuple[float, float] = ...,
+) -> str: ...
+def read_rgb(path: str) -> np.ndarray: ...
+def read_gray16(path: str) -> np.ndarray: ...
+def read_exr(path: str) -> np.ndarray: ...
+def read_pointcloud(path: str) -> Dict[str, np.ndarray]: ...
+def decode_masks(segmentations_json: str, width: int, height: int) -> np.ndarray: ...
+def image_root(coco_file: Union[str, "os.PathLike[str]"]) -> str: ...

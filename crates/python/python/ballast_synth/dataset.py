@@ -1,0 +1,195 @@
+"""Reading a generated dataset folder as numpy arrays (``Dataset(root)``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Optional, Union
+
+import numpy as np
+
+from . import _native
+from ._native import BallastError
+
+#: The fields of a fused point cloud (``pointcloud.ply``), in file order.
+POINT_DTYPE = np.dtype(
+    [
+        ("x", "<f4"),
+        ("y", "<f4"),
+        ("z", "<f4"),
+        ("red", "u1"),
+        ("green", "u1"),
+        ("blue", "u1"),
+        ("nx", "<f4"),
+        ("ny", "<f4"),
+        ("nz", "<f4"),
+        ("particle_id", "<i4"),
+    ]
+)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except OSError as e:
+        raise BallastError(f"{path}: {e.strerror}") from None
+    except json.JSONDecodeError as e:
+        raise BallastError(f"{path}: {e}") from None
+
+
+def image_root(coco_file: Union[str, "os.PathLike[str]"]) -> Path:
+    """The folder the ``file_name``s of a COCO file are relative to: a dataset's
+    ``coco/annotations.json`` names images from the dataset folder (``scenes/<id>/rgb_sun.png``,
+    no ``..``); any other COCO file from its own folder. Give this folder to Detectron2,
+    MMDetection or FiftyOne as the image root."""
+    return Path(_native.image_root(os.fspath(coco_file)))
+
+
+class Scene:
+    """One scene folder: its images under each lighting and its exact labels."""
+
+    def __init__(self, dataset: "Dataset", scene_id: str) -> None:
+        self.dataset = dataset
+        #: The scene id, e.g. ``s00000-fi7``.
+        self.id = scene_id
+        #: The scene folder.
+        self.dir = dataset.root / "scenes" / scene_id
+
+    def __repr__(self) -> str:
+        return f"Scene({self.id!r})"
+
+    @property
+    def meta(self) -> Dict[str, Any]:
+        """``scene.json``: summary, recipe, pile, particles with poses and morphology, PSD."""
+        meta: Dict[str, Any] = _read_json(self.dir / "scene.json")
+        return meta
+
+    @property
+    def images(self) -> List[Dict[str, Any]]:
+        """The COCO image records of this scene (one per lighting)."""
+        return [im for im in self.dataset.coco["images"] if im.get("scene") == self.id]
+
+    @property
+    def lightings(self) -> List[str]:
+        """The lighting names, in the order of the COCO images (e.g. ``sun``, ``overcast``)."""
+        return [str(im["lighting"]) for im in self.images]
+
+    def rgb(self, lighting: Optional[str] = None) -> np.ndarray:
+        """The 8-bit sRGB image under ``lighting`` (default: the first), ``(H, W, 3)`` uint8."""
+        name = lighting if lighting is not None else self.lightings[0]
+        return _native.read_rgb(str(self.dir / f"rgb_{name}.png"))
+
+    @property
+    def instance(self) -> np.ndarray:
+        """Particle id of every pixel (0: fines, floor), ``(H, W)`` uint16."""
+        return _native.read_gray16(str(self.dir / "instance.png"))
+
+    @property
+    def depth(self) -> np.ndarray:
+        """Camera-space depth in metres, ``(H, W)`` float32 (inf where nothing was hit)."""
+        return _native.read_exr(str(self.dir / "depth.exr"))
+
+    @property
+    def heightmap(self) -> np.ndarray:
+        """Height above the floor in metres on the heightmap camera's grid, float32."""
+        return _native.read_exr(str(self.dir / "heightmap.exr"))
+
+    @property
+    def pointcloud(self) -> np.ndarray:
+        """The fused point cloud as a structured array with the fields of :data:`POINT_DTYPE`."""
+        cols = _native.read_pointcloud(str(self.dir / "pointcloud.ply"))
+        n = len(cols["particle_id"])
+        out = np.zeros(n, dtype=POINT_DTYPE)
+        for i, k in enumerate(("x", "y", "z")):
+            out[k] = cols["xyz"][:, i]
+        for i, k in enumerate(("red", "green", "blue")):
+            out[k] = cols["rgb"][:, i]
+        for i, k in enumerate(("nx", "ny", "nz")):
+            out[k] = cols["normal"][:, i]
+        out["particle_id"] = cols["particle_id"]
+        return out
+
+    @property
+    def camera(self) -> Dict[str, Any]:
+        """The top-down camera of the images (``camera.json``: intrinsics, pose, projection)."""
+        cam: Dict[str, Any] = _read_json(self.dir / "camera.json")
+        return cam
+
+    @property
+    def heightmap_camera(self) -> Dict[str, Any]:
+        """The orthographic camera of the heightmap grid."""
+        cam: Dict[str, Any] = _read_json(self.dir / "heightmap_camera.json")
+        return cam
+
+    def annotations(self, lighting: Optional[str] = None) -> List[Dict[str, Any]]:
+        """The COCO annotations of this scene's image under ``lighting`` (default: the first)."""
+        name = lighting if lighting is not None else self.lightings[0]
+        for im in self.images:
+            if im["lighting"] == name:
+                return self.dataset.annotations(int(im["id"]))
+        raise BallastError(f"scene {self.id}: no image under lighting '{name}' (has {self.lightings})")
+
+    def masks(self, lighting: Optional[str] = None) -> np.ndarray:
+        """The annotation masks of one image, decoded: ``(N, H, W)`` uint8 of 0 / 1, in the
+        order of :meth:`annotations`."""
+        anns = self.annotations(lighting)
+        im = self.images[0]
+        return decode_masks(anns, int(im["width"]), int(im["height"]))
+
+
+def decode_masks(annotations: List[Dict[str, Any]], width: int, height: int) -> np.ndarray:
+    """The masks of COCO annotations (RLE or polygons) as ``(N, height, width)`` uint8 0 / 1."""
+    segs = json.dumps([a["segmentation"] for a in annotations])
+    return _native.decode_masks(segs, width, height)
+
+
+class Dataset:
+    """A generated dataset folder: its manifest, COCO annotations and scenes.
+
+    ``Dataset(root)[i]`` and ``dataset.scene("s00000-fi7")`` give :class:`Scene` objects whose
+    properties read the files as numpy arrays; ``dataset.coco`` is the COCO file as a dict,
+    with ``file_name``s relative to ``root``.
+    """
+
+    def __init__(self, root: Union[str, "os.PathLike[str]"]) -> None:
+        #: The dataset folder (also the image root of its COCO file).
+        self.root = Path(root)
+        #: ``dataset.json``: scenes, the per-gradation table, totals, the resolved config.
+        self.manifest: Dict[str, Any] = _read_json(self.root / "dataset.json")
+        #: ``coco/annotations.json`` as a dict.
+        self.coco: Dict[str, Any] = _read_json(self.root / "coco" / "annotations.json")
+        #: Scene ids in plan order.
+        self.scene_ids: List[str] = [str(s["id"]) for s in self.manifest["scenes"]]
+        self._by_image: Dict[int, List[Dict[str, Any]]] = {}
+        for a in self.coco["annotations"]:
+            self._by_image.setdefault(int(a["image_id"]), []).append(a)
+
+    def __repr__(self) -> str:
+        return f"Dataset({str(self.root)!r}, {len(self)} scenes)"
+
+    def __len__(self) -> int:
+        return len(self.scene_ids)
+
+    def __getitem__(self, index: int) -> Scene:
+        return Scene(self, self.scene_ids[index])
+
+    def __iter__(self) -> Iterator[Scene]:
+        return (Scene(self, s) for s in self.scene_ids)
+
+    def scene(self, scene_id: str) -> Scene:
+        """The scene with id ``scene_id``."""
+        if scene_id not in self.scene_ids:
+            raise BallastError(f"{self.root}: no scene '{scene_id}' in dataset.json")
+        return Scene(self, scene_id)
+
+    @property
+    def images(self) -> List[Dict[str, Any]]:
+        """The COCO image records (every scene under every lighting)."""
+        images: List[Dict[str, Any]] = self.coco["images"]
+        return images
+
+    def annotations(self, image_id: int) -> List[Dict[str, Any]]:
+        """The COCO annotations of image ``image_id``."""
+        return list(self._by_image.get(int(image_id), []))

@@ -1,0 +1,97 @@
+"""PyTorch datasets of COCO instance segmentation (``pip install ballast-synth[torch]``).
+
+Items are ``(image, target)`` as torchvision's detection models take them: ``image`` a float
+tensor ``(3, H, W)`` in [0, 1], ``target`` a dict with ``boxes`` (``(N, 4)`` float, x0 y0 x1 y1),
+``labels`` (``(N,)`` int64 category ids), ``masks`` (``(N, H, W)`` uint8), ``image_id`` (int),
+``area`` (``(N,)`` float) and ``iscrowd`` (``(N,)`` int64). The datasets hold only paths and the
+parsed COCO file and read every item from disk, so they pickle into ``DataLoader`` workers
+(``num_workers > 0``, fork or spawn) and share no state with them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset as _TorchDataset
+
+from . import _native
+from .dataset import decode_masks, image_root
+
+Target = Dict[str, Any]
+Transform = Callable[[torch.Tensor, Target], Tuple[torch.Tensor, Target]]
+
+__all__ = ["BallastDetection", "CocoDetection", "collate"]
+
+
+class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
+    """Any COCO instance-segmentation file (generated, merged with ``coco merge``, or real
+    images imported with ``coco from-via`` / ``from-masks``).
+
+    ``image_dir`` defaults to the file's image root (:func:`ballast_synth.image_root`).
+    Annotations without area (empty boxes) are left out, since detection models refuse them.
+    ``transform(image, target)`` returns the pair transformed.
+    """
+
+    def __init__(
+        self,
+        coco_file: Union[str, "os.PathLike[str]"],
+        image_dir: Union[None, str, "os.PathLike[str]"] = None,
+        transform: Optional[Transform] = None,
+    ) -> None:
+        self.coco_file = Path(coco_file)
+        self.image_dir = Path(image_dir) if image_dir is not None else image_root(coco_file)
+        self.transform = transform
+        with open(self.coco_file, encoding="utf-8") as f:
+            coco = json.load(f)
+        self.images: List[Dict[str, Any]] = sorted(coco["images"], key=lambda im: int(im["id"]))
+        self.categories: List[Dict[str, Any]] = coco.get("categories", [])
+        self._anns: Dict[int, List[Dict[str, Any]]] = {}
+        for a in coco["annotations"]:
+            self._anns.setdefault(int(a["image_id"]), []).append(a)
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def annotations(self, index: int) -> List[Dict[str, Any]]:
+        """The annotations of item ``index`` that become its target (positive-size boxes)."""
+        im = self.images[index]
+        return [a for a in self._anns.get(int(im["id"]), []) if a["bbox"][2] > 0 and a["bbox"][3] > 0]
+
+    def __getitem__(self, index: int) -> Tuple[torch.Tensor, Target]:
+        im = self.images[index]
+        w, h = int(im["width"]), int(im["height"])
+        rgb = _native.read_rgb(str(self.image_dir / im["file_name"]))
+        if rgb.shape[:2] != (h, w):
+            raise ValueError(f"{im['file_name']}: image is {rgb.shape[1]}x{rgb.shape[0]}, the COCO file says {w}x{h}")
+        image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+        anns = self.annotations(index)
+        masks = decode_masks(anns, w, h) if anns else np.zeros((0, h, w), dtype=np.uint8)
+        boxes = [[a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]] for a in anns]
+        target: Target = {
+            "boxes": torch.tensor(boxes, dtype=torch.float32).reshape(-1, 4),
+            "labels": torch.tensor([int(a["category_id"]) for a in anns], dtype=torch.int64),
+            "masks": torch.from_numpy(masks),
+            "image_id": int(im["id"]),
+            "area": torch.tensor([float(a.get("area", 0.0)) for a in anns], dtype=torch.float32),
+            "iscrowd": torch.tensor([int(a.get("iscrowd", 0)) for a in anns], dtype=torch.int64),
+        }
+        if self.transform is not None:
+            image, target = self.transform(image, target)
+        return image, target
+
+
+class BallastDetection(CocoDetection):
+    """A generated dataset folder's ``coco/annotations.json`` (images under ``root``)."""
+
+    def __init__(self, root: Union[str, "os.PathLike[str]"], transform: Optional[Transform] = None) -> None:
+        super().__init__(Path(root) / "coco" / "annotations.json", Path(root), transform)
+
+
+def collate(batch: List[Tuple[torch.Tensor, Target]]) -> Tuple[List[torch.Tensor], List[Target]]:
+    """``DataLoader`` ``collate_fn`` for detection: images and targets as lists (sizes differ)."""
+    return [b[0] for b in batch], [b[1] for b in batch]

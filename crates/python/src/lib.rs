@@ -1,0 +1,331 @@
+//! `ballast_synth._native`: the Python binding, as thin as `crates/cli`. Every function turns
+//! its arguments into a call of a library crate and hands back plain data (JSON text that the
+//! Python side loads into dicts, or numpy arrays); errors become `ballast_synth.BallastError`
+//! with the message the CLI prints. The Python API proper (`ballast_synth/*.py`) wraps this.
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+
+use ballast_coco::eval::{evaluate as coco_evaluate, IouType, Params, STAT_NAMES};
+use ballast_coco::types::load_results;
+use ballast_coco::{Dataset as CocoDataset, Segmentation};
+use ballast_dataset::generate::{
+    generate as run_generate, set_threads, ConfigSource, GenerateError, GenerateRequest,
+    LogProgress, NoProgress, Overrides, Progress,
+};
+use ballast_dataset::Shard;
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+create_exception!(
+    _native,
+    BallastError,
+    PyException,
+    "An error of ballast-synth: one line naming the file, key or value at fault."
+);
+
+fn err(e: impl std::fmt::Display) -> PyErr {
+    BallastError::new_err(e.to_string())
+}
+
+/// Runs the `ballast-synth` command line (`argv[0]` is the program name) with the GIL released
+/// and returns its exit status; the wheel's `ballast-synth` script is this.
+#[pyfunction]
+fn run_cli(py: Python<'_>, argv: Vec<OsString>) -> i32 {
+    py.detach(|| ballast_cli::run(argv))
+}
+
+/// The size this process gave the global rayon pool, if it did.
+static POOL_SIZE: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+
+/// Sizes the global pool on the first call with `threads`; later calls must ask for the same
+/// size (a pool cannot be resized once started).
+fn size_pool(threads: usize) -> Result<(), GenerateError> {
+    let t = threads.max(1);
+    if let Some(&had) = POOL_SIZE.get() {
+        return if had == t {
+            Ok(())
+        } else {
+            Err(GenerateError::Other(format!(
+                "threads={threads}: this process already runs {had} threads (a pool is sized once per process)"
+            )))
+        };
+    }
+    set_threads(t)?;
+    let _ = POOL_SIZE.set(t);
+    Ok(())
+}
+
+/// Generates (or resumes) a dataset; returns the run report as JSON.
+#[pyfunction]
+#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, shard=None, threads=None, progress=true, finalize=false))]
+#[allow(clippy::too_many_arguments)] // Python keyword arguments, one per option
+fn generate(
+    py: Python<'_>,
+    out: PathBuf,
+    config_path: Option<PathBuf>,
+    config_json: Option<String>,
+    base: Option<PathBuf>,
+    scenes: Option<u32>,
+    fi: Option<Vec<u32>>,
+    seed: Option<u64>,
+    resolution: Option<u32>,
+    spp: Option<u32>,
+    shard: Option<String>,
+    threads: Option<usize>,
+    progress: bool,
+    finalize: bool,
+) -> PyResult<String> {
+    let config = match (config_path, config_json) {
+        (Some(p), _) => ConfigSource::File(p),
+        (None, Some(text)) => ConfigSource::Value {
+            value: serde_json::from_str(&text).map_err(err)?,
+            name: "config dict".into(),
+            base: base.unwrap_or_else(|| PathBuf::from(".")),
+        },
+        (None, None) => ConfigSource::Default,
+    };
+    let shard = match shard {
+        Some(s) => s.parse::<Shard>().map_err(err)?,
+        None => Shard::ALL,
+    };
+    let request = GenerateRequest {
+        config,
+        overrides: Overrides {
+            scenes,
+            fi,
+            seed,
+            resolution,
+            spp,
+        },
+        out,
+        shard,
+        workers: 1,
+        finalize_only: finalize,
+    };
+    py.detach(|| {
+        let mut request = request;
+        request.workers = match threads {
+            Some(t) => {
+                size_pool(t)?;
+                t.max(1)
+            }
+            None => rayon::current_num_threads(),
+        };
+        let p: &dyn Progress = if progress { &LogProgress } else { &NoProgress };
+        run_generate(&request, p)
+    })
+    .map_err(err)
+    .and_then(|r| serde_json::to_string(&r).map_err(err))
+}
+
+/// Morphology of a mesh file (lengths in `unit`) as JSON, like one entry of `morph --json`.
+#[pyfunction]
+#[pyo3(signature = (path, unit="m"))]
+fn morph(py: Python<'_>, path: PathBuf, unit: &str) -> PyResult<String> {
+    let u: ballast_core::Unit = unit
+        .parse()
+        .map_err(|e| err(format!("unit '{unit}': {e}")))?;
+    py.detach(|| {
+        let mesh = ballast_mesh::load(&path, u).map_err(err)?;
+        let m = ballast_shapes::Morphology::of(&mesh)
+            .map_err(|e| err(format!("{}: morphology: {e}", path.display())))?
+            .scaled(1.0 / u.metres());
+        serde_json::to_string(&serde_json::json!({
+            "file": path.display().to_string(),
+            "unit": u,
+            "triangles": mesh.triangles.len(),
+            "morphology": m,
+        }))
+        .map_err(err)
+    })
+}
+
+/// A gradation (preset, mix or TOML file relative to `base`) as JSON, like `gradation show --json`.
+#[pyfunction]
+#[pyo3(signature = (name, base=None))]
+fn gradation(name: &str, base: Option<PathBuf>) -> PyResult<String> {
+    let base = base.unwrap_or_else(|| PathBuf::from("."));
+    let g = ballast_grading::spec::resolve_name(name, &base)
+        .map_err(|e| err(format!("gradation '{name}': {e}")))?;
+    serde_json::to_string(&g.to_json()).map_err(err)
+}
+
+/// COCO evaluation of the results file `dt` against `gt` (pycocotools-exact) as JSON.
+#[pyfunction]
+#[pyo3(signature = (gt, dt, iou_type="segm", max_dets=(1, 10, 100), area_rng=(1024.0, 9216.0)))]
+fn evaluate(
+    py: Python<'_>,
+    gt: PathBuf,
+    dt: PathBuf,
+    iou_type: &str,
+    max_dets: (usize, usize, usize),
+    area_rng: (f64, f64),
+) -> PyResult<String> {
+    let iou = match iou_type {
+        "segm" => IouType::Segm,
+        "bbox" => IouType::Bbox,
+        other => {
+            return Err(err(format!(
+                "iou_type '{other}': expected 'segm' or 'bbox'"
+            )))
+        }
+    };
+    let mut md = [max_dets.0, max_dets.1, max_dets.2];
+    if md.contains(&0) {
+        return Err(err(format!(
+            "max_dets: expected three positive limits like (1, 10, 100), got {md:?}"
+        )));
+    }
+    md.sort_unstable();
+    let (small, medium) = area_rng;
+    if !(small >= 0.0 && medium >= small) {
+        return Err(err(format!(
+            "area_rng: boundaries must satisfy 0 <= {small} <= {medium}"
+        )));
+    }
+    let params = Params {
+        iou_type: iou,
+        max_dets: md,
+        area_rng: Params::area_ranges(small, medium),
+    };
+    py.detach(|| {
+        let g = CocoDataset::load(&gt).map_err(|e| err(format!("reading ground truth: {e}")))?;
+        let d = load_results(&dt).map_err(|e| err(format!("reading detections: {e}")))?;
+        let s = coco_evaluate(
+            &g,
+            &gt.display().to_string(),
+            &d,
+            &dt.display().to_string(),
+            &params,
+        )
+        .map_err(err)?;
+        let stats: serde_json::Map<String, serde_json::Value> = STAT_NAMES
+            .iter()
+            .zip(s.stats)
+            .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
+            .collect();
+        serde_json::to_string(&serde_json::json!({
+            "gt": gt.display().to_string(), "dt": dt.display().to_string(),
+            "iou_type": iou_type, "max_dets": params.max_dets, "area_rng": params.area_rng,
+            "stats": stats, "mAP": s.map(), "mAR": s.mar(), "F1": s.f1,
+        }))
+        .map_err(err)
+    })
+}
+
+fn open_image(path: &Path) -> PyResult<image::DynamicImage> {
+    image::open(path).map_err(|e| err(format!("{}: {e}", path.display())))
+}
+
+/// An 8-bit RGB image as a `(height, width, 3)` uint8 array.
+#[pyfunction]
+fn read_rgb<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let img = py.detach(|| open_image(&path))?.to_rgb8();
+    let (w, h) = img.dimensions();
+    PyArray1::from_vec(py, img.into_raw()).reshape([h as usize, w as usize, 3])
+}
+
+/// A 16-bit grey PNG (the instance-id pass) as a `(height, width)` uint16 array.
+#[pyfunction]
+fn read_gray16<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray2<u16>>> {
+    let img = py.detach(|| open_image(&path))?;
+    if !matches!(img.color(), image::ColorType::L16 | image::ColorType::L8) {
+        return Err(err(format!(
+            "{}: expected a grey PNG, found {:?}",
+            path.display(),
+            img.color()
+        )));
+    }
+    let img = img.to_luma16();
+    let (w, h) = img.dimensions();
+    PyArray1::from_vec(py, img.into_raw()).reshape([h as usize, w as usize])
+}
+
+/// The first channel of an f32 EXR (depth, heightmap) as a `(height, width)` float32 array.
+#[pyfunction]
+fn read_exr<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let (w, h, data) = py
+        .detach(|| ballast_annotate::exr_io::read_f32(&path))
+        .map_err(err)?;
+    PyArray1::from_vec(py, data).reshape([h as usize, w as usize])
+}
+
+/// A fused point cloud (`pointcloud.ply`) as a dict of columns: `xyz` (n, 3) float32, `rgb`
+/// (n, 3) uint8, `normal` (n, 3) float32, `particle_id` (n,) int32.
+#[pyfunction]
+fn read_pointcloud<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let pts = py
+        .detach(|| ballast_annotate::pointcloud::read_ply(&path))
+        .map_err(err)?;
+    let n = pts.len();
+    let d = PyDict::new(py);
+    let xyz: Vec<f32> = pts.iter().flat_map(|p| p.xyz).collect();
+    let rgb: Vec<u8> = pts.iter().flat_map(|p| p.rgb).collect();
+    let normal: Vec<f32> = pts.iter().flat_map(|p| p.normal).collect();
+    let ids: Vec<i32> = pts.iter().map(|p| p.particle_id).collect();
+    d.set_item("xyz", PyArray1::from_vec(py, xyz).reshape([n, 3])?)?;
+    d.set_item("rgb", PyArray1::from_vec(py, rgb).reshape([n, 3])?)?;
+    d.set_item("normal", PyArray1::from_vec(py, normal).reshape([n, 3])?)?;
+    d.set_item("particle_id", PyArray1::from_vec(py, ids))?;
+    Ok(d)
+}
+
+/// The masks of COCO segmentations (a JSON list of RLE or polygon objects) on a `width` x
+/// `height` image, as an `(n, height, width)` uint8 array of 0 / 1.
+#[pyfunction]
+fn decode_masks<'py>(
+    py: Python<'py>,
+    segmentations_json: &str,
+    width: u32,
+    height: u32,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let segs: Vec<Segmentation> =
+        serde_json::from_str(segmentations_json).map_err(|e| err(format!("segmentations: {e}")))?;
+    let n = segs.len();
+    let mut out: Vec<u8> = Vec::with_capacity(n * width as usize * height as usize);
+    for (i, s) in segs.iter().enumerate() {
+        let rle = s
+            .to_rle(width, height)
+            .map_err(|e| err(format!("segmentation {i}: {e}")))?;
+        if (rle.w, rle.h) != (width, height) {
+            return Err(err(format!(
+                "segmentation {i}: mask is {}x{}, the image {width}x{height}",
+                rle.w, rle.h
+            )));
+        }
+        out.extend(rle.to_mask().into_iter().map(|v| u8::from(v != 0)));
+    }
+    PyArray1::from_vec(py, out).reshape([n, height as usize, width as usize])
+}
+
+/// The folder the `file_name`s of the COCO file `coco_file` are relative to
+/// (`ballast_coco::paths::image_root`).
+#[pyfunction]
+fn image_root(coco_file: PathBuf) -> String {
+    ballast_coco::paths::image_root(&coco_file)
+        .display()
+        .to_string()
+}
+
+/// The native module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("BallastError", m.py().get_type::<BallastError>())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(run_cli, m)?)?;
+    m.add_function(wrap_pyfunction!(generate, m)?)?;
+    m.add_function(wrap_pyfunction!(morph, m)?)?;
+    m.add_function(wrap_pyfunction!(gradation, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(read_rgb, m)?)?;
+    m.add_function(wrap_pyfunction!(read_gray16, m)?)?;
+    m.add_function(wrap_pyfunction!(read_exr, m)?)?;
+    m.add_function(wrap_pyfunction!(read_pointcloud, m)?)?;
+    m.add_function(wrap_pyfunction!(decode_masks, m)?)?;
+    m.add_function(wrap_pyfunction!(image_root, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The Python package (issue 15): builds the wheel with maturin, installs it into a fresh venv
+# (numpy only: its metadata, dependencies and the `ballast-synth` command) and into the cached
+# venv with torch, then runs tests/python/package (pytest) and type-checks the examples against
+# the package's stubs (mypy). Run from .ci/run; works the same by hand.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+py=${PYTHON:-python3}
+venv=target/py/venv
+req=tests/python-package-requirements.txt
+
+# torch with its CUDA wheels is ~5.7 GB: the venv is kept while the requirements are unchanged.
+if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$venv/.requirements"; then
+  rm -rf "$venv"
+  "$py" -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$req"
+  cp "$req" "$venv/.requirements"
+fi
+
+# The dev profile reuses what `cargo test --workspace` built (dependencies fully optimised).
+rm -rf target/py/wheels
+"$venv/bin/maturin" build --quiet --profile dev --interpreter "$venv/bin/python" --out target/py/wheels
+wheel=$(ls target/py/wheels/ballast_synth-*-abi3-*.whl)
+echo "built $wheel"
+
+fresh=target/py/fresh
+rm -rf "$fresh"
+"$py" -m venv "$fresh"
+"$fresh/bin/pip" install --quiet --disable-pip-version-check "$wheel"
+"$fresh/bin/ballast-synth" --version
+"$fresh/bin/python" -c "import ballast_synth as b; assert b.gradation('fi23')['name']"
+
+"$venv/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps "$wheel"
+cargo build --quiet -p ballast-synth
+BALLAST_CLI="$PWD/target/debug/ballast-synth" "$venv/bin/python" -m pytest -q -p no:cacheprovider \
+  --basetemp=target/py/pytest tests/python/package
+
+# The examples against the installed package (its .pyi stubs and py.typed), then the package's
+# own sources; settings in pyproject.toml ([tool.mypy], strict).
+"$venv/bin/mypy" --cache-dir target/py/mypy-cache experiments/table3/train.py crates/python/examples/quickstart.py
+"$venv/bin/mypy" --cache-dir target/py/mypy-cache crates/python/python/ballast_synth

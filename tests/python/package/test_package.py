@@ -1,0 +1,206 @@
+"""The Python package against the CLI and against the field's own readers (issue 15)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Dict
+
+import numpy as np
+import OpenEXR
+import plyfile
+import pytest
+from PIL import Image
+from pycocotools import mask as mask_utils
+
+import ballast_synth
+from ballast_synth import BallastError, Dataset
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def _strip_timings(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _strip_timings(x) for k, x in v.items() if k != "timings"}
+    if isinstance(v, list):
+        return [_strip_timings(x) for x in v]
+    return v
+
+
+def snapshot(root: Path) -> Dict[str, bytes]:
+    """Every file's bytes, JSON files with their wall-clock `timings` removed (as the Rust
+    tests compare datasets)."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        if p.is_file():
+            b = p.read_bytes()
+            if p.suffix == ".json":
+                b = json.dumps(_strip_timings(json.loads(b)), sort_keys=True).encode()
+            out[str(p.relative_to(root))] = b
+    return out
+
+
+def test_generate_writes_the_same_bytes_as_the_cli(datasets: Dict[str, Path]) -> None:
+    a, b = snapshot(datasets["py"]), snapshot(datasets["cli"])
+    assert sorted(a) == sorted(b)
+    assert "coco/annotations.json" in a and any(k.endswith("rgb_sun.png") for k in a)
+    differ = [k for k in a if a[k] != b[k]]
+    assert not differ, differ
+    # Another seed gives another dataset (the dict config was read, the override applied).
+    assert snapshot(datasets["held_out"])["coco/annotations.json"] != a["coco/annotations.json"]
+
+
+def test_a_bad_config_raises_naming_key_and_line_and_completed_scenes_stay(
+    datasets: Dict[str, Path], work: Path, cli: Path
+) -> None:
+    out = work / "resume"
+    shutil.copytree(datasets["py"], out)
+    before = snapshot(out / "scenes")
+    bad = work / "bad.toml"
+    bad.write_text((work / "tiny.toml").read_text().replace("spp = 2", "spp = 2\nsppp = 4"))
+    with pytest.raises(BallastError) as e:
+        ballast_synth.generate(bad, out=out, progress=False)
+    msg = str(e.value)
+    assert "bad.toml" in msg and "sppp" in msg and "line 19" in msg, msg
+    # The CLI says the same.
+    r = subprocess.run([str(cli), "generate", "--config", str(bad), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 1 and r.stderr.strip() == f"error: {msg}", r.stderr
+    with pytest.raises(BallastError, match=r"render\.spp.*0"):
+        ballast_synth.generate({"render": {"spp": 0}}, out=out, progress=False)
+    with pytest.raises(BallastError, match="config dict.*colour"):
+        ballast_synth.generate({"render": {"colour": 1}}, out=out, progress=False)
+    assert snapshot(out / "scenes") == before
+    # And the dataset still resumes: nothing to redo.
+    report = ballast_synth.generate(work / "tiny.toml", out=out, progress=False)
+    assert report["generated"] == [] and len(report["skipped"]) == 2 and report["table"]
+
+
+def test_dataset_arrays_equal_what_pillow_plyfile_and_openexr_read(datasets: Dict[str, Path]) -> None:
+    d = Dataset(datasets["py"])
+    assert len(d) == 2 and d.scene_ids == ["s00000-fi7", "s00001-fi39"]
+    with open(d.root / "coco" / "annotations.json") as f:
+        assert d.coco == json.load(f)
+    for s in d:
+        assert s.lightings == ["sun", "overcast", "sun_2"]
+        for light in s.lightings:
+            want = np.asarray(Image.open(s.dir / f"rgb_{light}.png").convert("RGB"))
+            got = s.rgb(light)
+            assert got.dtype == np.uint8 and got.shape == (96, 96, 3)
+            assert np.array_equal(got, want)
+        inst = s.instance
+        assert inst.dtype == np.uint16 and np.array_equal(inst, np.asarray(Image.open(s.dir / "instance.png")))
+        for name, arr in (("depth.exr", s.depth), ("heightmap.exr", s.heightmap)):
+            with OpenEXR.File(str(s.dir / name)) as f:
+                (ch,) = f.channels().values()
+                want = np.asarray(ch.pixels)
+            assert arr.dtype == np.float32 and arr.shape == want.shape
+            assert np.array_equal(arr, want, equal_nan=True), name
+        pc = s.pointcloud
+        v = plyfile.PlyData.read(str(s.dir / "pointcloud.ply"))["vertex"].data
+        assert len(pc) == len(v) > 0
+        for field in pc.dtype.names or ():
+            assert np.array_equal(pc[field], v[field]), field
+        with open(s.dir / "camera.json") as f:
+            assert s.camera == json.load(f)
+        assert s.meta["summary"]["id"] == s.id
+        # Masks decoded from the COCO file equal pycocotools' decoding and the id pass.
+        anns = s.annotations("sun")
+        masks = s.masks("sun")
+        assert len(anns) == masks.shape[0] > 0
+        for a, m in zip(anns, masks):
+            assert np.array_equal(m, mask_utils.decode(a["segmentation"]))
+            assert np.array_equal(m, (inst == a["particle_id"]).astype(np.uint8))
+    # file_name is relative to the dataset folder, its image root, with no "..".
+    assert ballast_synth.image_root(d.root / "coco" / "annotations.json") == d.root
+    for im in d.images:
+        assert ".." not in im["file_name"].split("/") and (d.root / im["file_name"]).is_file()
+
+
+def test_torch_targets_are_the_id_pass_through_a_dataloader_with_two_workers(datasets: Dict[str, Path]) -> None:
+    torch = pytest.importorskip("torch")
+    from ballast_synth.torch import BallastDetection, collate
+
+    root = datasets["py"]
+    ds = BallastDetection(root)
+    coco = Dataset(root)
+    loader = torch.utils.data.DataLoader(ds, batch_size=2, num_workers=2, collate_fn=collate)
+    seen = 0
+    for images, targets in loader:
+        for image, t in zip(images, targets):
+            im = next(i for i in coco.images if i["id"] == t["image_id"])
+            inst = np.asarray(Image.open(root / "scenes" / im["scene"] / "instance.png"))
+            rgb = np.asarray(Image.open(root / im["file_name"]).convert("RGB"))
+            assert image.dtype == torch.float32 and tuple(image.shape) == (3, 96, 96)
+            assert torch.equal(image, torch.from_numpy(rgb).permute(2, 0, 1).float() / 255)
+            anns = [a for a in coco.annotations(im["id"]) if a["bbox"][2] > 0]
+            n = len(anns)
+            assert n > 0 and t["masks"].shape == (n, 96, 96) and t["masks"].dtype == torch.uint8
+            assert t["boxes"].shape == (n, 4) and t["labels"].tolist() == [1] * n
+            assert t["iscrowd"].tolist() == [0] * n
+            for a, m, box, area in zip(anns, t["masks"], t["boxes"], t["area"]):
+                want = inst == a["particle_id"]
+                assert np.array_equal(m.numpy(), want.astype(np.uint8)), a["particle_id"]
+                ys, xs = np.nonzero(want)
+                assert box.tolist() == [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]
+                assert float(area) == want.sum()
+            seen += 1
+    assert seen == len(coco.images) == 6
+
+
+def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Path], cli: Path) -> None:
+    g = ballast_synth.gradation("fi23")
+    assert g["name"] and abs(g["indices"]["fi_9_5"] - 23) < 1.0 and len(g["sieves"]) > 5
+    with pytest.raises(BallastError, match="nonsense"):
+        ballast_synth.gradation("nonsense")
+    mesh = sorted((datasets["py"] / "scenes" / "s00000-fi7" / "meshes").glob("*.ply"))[0]
+    m = ballast_synth.morph(mesh, unit="mm")
+    r = subprocess.run([str(cli), "morph", str(mesh), "--unit", "mm", "--json"], capture_output=True, text=True, check=True)
+    assert [m] == json.loads(r.stdout)
+    assert m["triangles"] > 0 and m["morphology"]["volume"] > 0
+    gt = datasets["py"] / "coco" / "annotations.json"
+    coco = json.loads(gt.read_text())
+    perfect = [dict(a, score=1.0) for a in coco["annotations"]]
+    e = ballast_synth.evaluate(gt, perfect)
+    assert e["mAP"] == pytest.approx(1.0) and e["F1"] == pytest.approx(1.0)
+    with pytest.raises(BallastError, match="iou_type"):
+        ballast_synth.evaluate(gt, perfect, iou_type="keypoints")
+
+
+def test_the_wheel_installs_the_command(tmp_path: Path) -> None:
+    exe = Path(sys.executable).with_name("ballast-synth")
+    r = subprocess.run([str(exe), "gradation", "show", "fi7", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == ballast_synth.gradation("fi7")
+    r = subprocess.run([str(exe), "generate", "--config", str(tmp_path / "missing.toml")], capture_output=True, text=True)
+    assert r.returncode == 1 and "missing.toml" in r.stderr and "panicked" not in r.stderr
+
+
+def test_table3_trains_with_falling_loss_and_both_evaluators_agree(datasets: Dict[str, Path], work: Path) -> None:
+    pytest.importorskip("torchvision")
+    out = work / "table3"
+    args = [
+        sys.executable, str(REPO / "experiments" / "table3" / "train.py"),
+        "--train", str(datasets["py"] / "coco" / "annotations.json"),
+        "--test", str(datasets["held_out"] / "coco" / "annotations.json"),
+        "--out", str(out), "--backbone", "resnet18", "--image-size", "96", "--batch-size", "2",
+        "--lr", "0.005", "--workers", "2", "--checkpoint-every", "4",
+    ]
+    r = subprocess.run(args + ["--iterations", "4"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    first = json.loads((out / "results.json").read_text())
+    assert first["iterations"] == 4 and (out / "checkpoint.pt").is_file()
+    # Resume from the checkpoint for four more.
+    r = subprocess.run(args + ["--iterations", "8", "--resume", str(out / "checkpoint.pt")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads((out / "results.json").read_text())
+    losses = res["losses"]
+    assert res["iterations"] == 8 and len(losses) == 8 and losses[:4] == first["losses"]
+    assert np.mean(losses[-3:]) < np.mean(losses[:3]), losses
+    ev = res["evaluation"]
+    assert ev["detections"] > 0
+    assert ev["max_abs_difference"] <= 1e-6
+    for k in ("mAP", "mAR", "F1"):
+        assert abs(ev["ballast_synth"][k] - ev["pycocotools"][k]) <= 1e-6, k
