@@ -51,6 +51,9 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p.add_argument("--backbone", default="resnet50", help="resnet50 (torchvision's Mask R-CNN) or another ResNet: resnet18, resnet34, resnet101")
     p.add_argument("--weights", help="local state dict of the whole model to start from")
     p.add_argument("--image-size", type=int, default=800, help="shorter image side the model resizes to")
+    p.add_argument("--proposals", type=int, default=2000,
+                   help="RPN proposals kept per image in training (half that at test); torchvision's 2000 by default, fewer for toy runs")
+    p.add_argument("--rois-per-image", type=int, default=512, help="RoIs sampled per image for the box and mask heads")
     p.add_argument("--max-dets", type=int, default=100, help="detections kept per image (ballast images hold hundreds of stones)")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1, ...")
     p.add_argument("--workers", type=int, default=2, help="DataLoader worker processes")
@@ -67,6 +70,11 @@ def build_model(args: argparse.Namespace, num_classes: int) -> MaskRCNN:
         "box_detections_per_img": args.max_dets,
         # Every detection counts for AP; the evaluator ranks them by score.
         "box_score_thresh": 0.0,
+        "rpn_pre_nms_top_n_train": args.proposals,
+        "rpn_post_nms_top_n_train": args.proposals,
+        "rpn_pre_nms_top_n_test": max(1, args.proposals // 2),
+        "rpn_post_nms_top_n_test": max(1, args.proposals // 2),
+        "box_batch_size_per_image": args.rois_per_image,
     }
     if args.backbone == "resnet50":
         model = maskrcnn_resnet50_fpn(weights=None, weights_backbone=None, num_classes=num_classes, **common)

@@ -19,7 +19,7 @@ fi
 
 # The dev profile reuses what `cargo test --workspace` built (dependencies fully optimised).
 rm -rf target/py/wheels
-"$venv/bin/maturin" build --quiet --profile dev --interpreter "$venv/bin/python" --out target/py/wheels
+"$venv/bin/maturin" build --quiet --profile dev --strip --interpreter "$venv/bin/python" --out target/py/wheels
 wheel=$(ls target/py/wheels/ballast_synth-*-abi3-*.whl)
 echo "built $wheel"
 

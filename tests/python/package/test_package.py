@@ -186,7 +186,7 @@ def test_table3_trains_with_falling_loss_and_both_evaluators_agree(datasets: Dic
         "--train", str(datasets["py"] / "coco" / "annotations.json"),
         "--test", str(datasets["held_out"] / "coco" / "annotations.json"),
         "--out", str(out), "--backbone", "resnet18", "--image-size", "96", "--batch-size", "2",
-        "--lr", "0.005", "--workers", "2", "--checkpoint-every", "4",
+        "--lr", "0.005", "--workers", "2", "--checkpoint-every", "4", "--proposals", "200", "--rois-per-image", "64",
     ]
     r = subprocess.run(args + ["--iterations", "4"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
