@@ -4,16 +4,14 @@
 //! meshes of the coarse particles), `grains.bin` (see `ballast_pile::grains`) and, with
 //! `--gltf`, `scene.glb`.
 
-use std::fs;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
 use ballast_grading::spec::resolve_name;
-use ballast_pile::{build_scene, max_penetration, Layout, Scene, SceneSpec};
+use ballast_pile::folder::{write_folder, FolderOptions};
+use ballast_pile::{build_scene, max_penetration, Layout, SceneSpec};
 use ballast_shapes::Library;
-use serde_json::{json, Value};
 
 /// Build one physics pile with its fines surface, small particles and grains.
 #[derive(clap::Args)]
@@ -159,36 +157,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
 
     let out = &args.out;
-    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let t1 = Instant::now();
-    if !args.no_meshes {
-        let dir = out.join("meshes");
-        fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        for p in &scene.pile.particles {
-            let path = dir.join(format!("particle_{:04}.ply", p.id));
-            ballast_mesh::write(&path, &p.world_mesh(&lib))
-                .with_context(|| format!("writing {}", path.display()))?;
-        }
-    }
-    let gpath = out.join("grains.bin");
-    let f = fs::File::create(&gpath).with_context(|| format!("creating {}", gpath.display()))?;
-    scene
-        .pile
-        .grains
-        .write(BufWriter::new(f))
-        .with_context(|| format!("writing {}", gpath.display()))?;
-    if args.gltf {
-        let path = out.join("scene.glb");
-        let f = fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-        ballast_pile::gltf::write_glb(&scene.pile, &lib, BufWriter::new(f))
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    let write_s = t1.elapsed().as_secs_f64();
-    let doc = scene_json(&spec, &scene, &lib, penetration, library_s, write_s);
-    let path = out.join("scene.json");
-    let mut bytes = serde_json::to_vec_pretty(&doc)?;
-    bytes.push(b'\n');
-    fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+    write_folder(
+        out,
+        &spec,
+        &scene,
+        &lib,
+        penetration,
+        library_s,
+        FolderOptions {
+            meshes: !args.no_meshes,
+            gltf: args.gltf,
+        },
+    )
+    .map_err(anyhow::Error::msg)?;
     let p = &scene.pile;
     println!(
         "{}: {} coarse + {} small particles, {} grains; fines height {:.1} mm; depth {:.1} mm \
@@ -205,106 +186,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         p.timings.settle_s
     );
     Ok(())
-}
-
-fn scene_json(
-    spec: &SceneSpec,
-    s: &Scene,
-    lib: &Library,
-    penetration: Option<ballast_pile::Penetration>,
-    library_s: f64,
-    write_s: f64,
-) -> Value {
-    let p = &s.pile;
-    let particles: Vec<Value> = p
-        .particles
-        .iter()
-        .map(|q| {
-            let sh = &lib.shapes[q.shape as usize];
-            json!({
-                "id": q.id,
-                "shape": q.shape,
-                "shape_name": sh.name,
-                "size_mm": q.size * 1e3,
-                "scale_m": q.scale,
-                "mass_kg": q.mass,
-                "pose": {"translation": q.translation, "rotation_xyzw": q.rotation},
-                "morphology": sh.morphology.scaled(q.scale),
-            })
-        })
-        .collect();
-    let small: Vec<Value> = p
-        .small
-        .iter()
-        .map(|q| {
-            json!({
-                "id": q.id, "shape": q.shape, "size_mm": q.size * 1e3, "scale_m": q.scale,
-                "mass_kg": q.mass,
-                "pose": {"translation": q.translation, "rotation_xyzw": q.rotation},
-            })
-        })
-        .collect();
-    let curve = |g: &ballast_grading::Gradation| -> Vec<Value> {
-        g.at_sieves()
-            .into_iter()
-            .map(|(size, passing)| json!({"sieve_mm": size * 1e3, "passing_pct": passing}))
-            .collect()
-    };
-    json!({
-        "format": "ballast-synth scene",
-        "version": 1,
-        "tool": concat!("ballast-synth ", env!("CARGO_PKG_VERSION")),
-        "units": "SI (m, kg, s) unless a field says _mm or _pct; z up, floor z = 0 centred on the origin; quaternions [x, y, z, w]",
-        "recipe": {
-            "seed": spec.seed,
-            "scene": spec.scene,
-            "layout": spec.layout,
-            "gradation": spec.gradation,
-            "count": spec.count,
-            "depth_layers": spec.depth_layers,
-            "coarse_porosity": spec.coarse_porosity,
-            "pile": spec.config,
-            "library": {"source": "builtin", "shapes": lib.shapes.len()},
-        },
-        "result": {
-            "container": p.container,
-            "particles": particles,
-            "small_particles": small,
-            "fines": {
-                "surface": "z = max(0, height + sum_m amplitude_m sin(2 pi (kx_m u + ky_m v) + phase_m)), u = (x + width/2)/width, v = (y + depth/2)/depth",
-                "params": p.fines,
-                "balance_error": p.fines.balance_error(),
-                "target_mass_kg": s.fines_target.mass,
-                "realised_mass_kg": p.fines_mass(),
-            },
-            "grains": {"file": "grains.bin", "count": p.grains.len(),
-                       "layout": "little-endian: b'BGRN', u32 version 1, u64 count, then per grain f32 x y z (m), i16 qx qy qz qw (/32767), u16 size (um), u16 shape"},
-            "psd": {
-                "target": curve(&s.target),
-                "realised": curve(&s.realised),
-                "max_deviation": {"sieve_mm": s.psd_max_deviation.0 * 1e3, "points": s.psd_max_deviation.1},
-            },
-            "fouling": {"target": s.target_indices, "realised": s.realised_indices},
-            "pile": {
-                "coarse_count": p.particles.len(),
-                "coarse_mass_kg": p.coarse_mass(),
-                "coarse_median_target_mm": s.target_coarse_median * 1e3,
-                "coarse_d50_placed_mm": p.coarse_d50() * 1e3,
-                "mean_top_height_mm": p.mean_top_height * 1e3,
-                "depth_in_median_sizes": p.mean_top_height / s.target_coarse_median,
-                "coverage": p.coverage,
-                "coarse_settle": p.coarse_settle,
-                "small_settle": p.small_settle,
-                "max_penetration_mm": penetration.map(|x| x.depth * 1e3),
-            },
-        },
-        "timings": {
-            "library_s": library_s,
-            "settle_s": p.timings.settle_s,
-            "fines_s": p.timings.fines_s,
-            "small_s": p.timings.small_s,
-            "grains_s": p.timings.grains_s,
-            "write_s": write_s,
-        },
-    })
 }
