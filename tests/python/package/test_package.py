@@ -204,3 +204,26 @@ def test_table3_trains_with_falling_loss_and_both_evaluators_agree(datasets: Dic
     assert ev["max_abs_difference"] <= 1e-6
     for k in ("mAP", "mAR", "F1"):
         assert abs(ev["ballast_synth"][k] - ev["pycocotools"][k]) <= 1e-6, k
+
+
+def test_generate_releases_the_gil_while_it_runs(work: Path) -> None:
+    import threading
+    import time
+
+    result: Dict[str, Any] = {}
+
+    def run() -> None:
+        t0 = time.monotonic()
+        result["report"] = ballast_synth.generate(work / "tiny.toml", out=work / "gil", fi=[7], threads=2, progress=False)
+        result["seconds"] = time.monotonic() - t0
+
+    t = threading.Thread(target=run)
+    t.start()
+    ticks = 0
+    while t.is_alive():
+        # Each tick needs the GIL back; a held GIL would leave this loop stalled until the end.
+        time.sleep(0.01)
+        ticks += 1
+    t.join()
+    assert result["report"]["generated"] == ["s00000-fi7"]
+    assert ticks >= 0.1 * result["seconds"] / 0.01, (ticks, result["seconds"])
