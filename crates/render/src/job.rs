@@ -12,7 +12,7 @@ use serde::Serialize;
 use crate::camera::Camera;
 use crate::integrator::PathSettings;
 use crate::light::{LightSetup, LightingSpec};
-use crate::render::{render_setups, PreparedScene, RenderSettings, RenderStats};
+use crate::render::{render_setups, Adaptive, PreparedScene, RenderSettings, RenderStats};
 use crate::scene::RenderScene;
 use crate::{RenderError, Result};
 
@@ -82,6 +82,8 @@ pub struct RenderJob {
     pub exposure_ev: f32,
     /// Path-length controls.
     pub path: PathSettings,
+    /// Adaptive sampling (`spp` is then the most a pixel takes); `None` = fixed `spp`.
+    pub adaptive: Option<Adaptive>,
     /// Texture folders replacing the scene's looks (see [`apply_texture_folders`]).
     pub textures: TextureFolders,
 }
@@ -197,6 +199,7 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
         seed: job.seed,
         path: job.path,
         threads: job.threads,
+        adaptive: job.adaptive,
     };
     let cams = job.views.cameras(&scene, job.resolution);
     let mut files = Vec::new();

@@ -12,6 +12,7 @@
 //! | [`material`] | rough diffuse rock (Oren–Nayar), bump, procedural rock looks, triplanar image textures, texture mixing |
 //! | [`integrator`] | unidirectional path tracing, NEE + MIS, Russian roulette, several lightings per path |
 //! | [`film`], [`tonemap`] | accumulation, exposure and tone curve to 8-bit sRGB, linear EXR |
+//! | [`quality`] | relative MSE against a reference (quality benchmark, adaptive sampling) |
 //! | [`passes`] | exact instance id, depth and normal from the pixel-centre camera ray |
 //! | [`output`] | file writers (PNG, EXR, camera JSON) |
 //! | [`job`] | one render job as the CLI runs it: scene file in, image folder out |
@@ -57,6 +58,7 @@ pub mod light;
 pub mod material;
 pub mod output;
 pub mod passes;
+pub mod quality;
 pub mod render;
 pub mod sampler;
 pub mod scene;
@@ -67,5 +69,8 @@ pub mod tonemap;
 mod chi2;
 
 pub use error::{RenderError, Result};
-pub use render::{render, PreparedScene, RenderOutput, RenderSettings, RenderStats};
+pub use render::{
+    render, render_window, Adaptive, PixelRect, PreparedScene, RenderOutput, RenderSettings,
+    RenderStats, WindowOutput,
+};
 pub use scene::{Container, Grain, HeightField, Instance, RenderScene, ShapeMesh, Transform};

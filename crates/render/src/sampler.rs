@@ -68,8 +68,14 @@ pub fn permute(mut i: u32, n: u32, key: u32) -> u32 {
 #[derive(Debug, Clone)]
 pub struct PixelSampler {
     key: u64,
+    /// Index within the batch.
     sample: u32,
+    /// Batch size: the points permuted together.
     spp: u32,
+    /// First sequence index of the batch.
+    base: u32,
+    /// Permutation key of the batch (0 for the first, so one batch is the fixed-spp sampler).
+    salt: u64,
     dim: u32,
 }
 
@@ -80,6 +86,28 @@ impl PixelSampler {
             key: mix64(seed ^ mix64(pixel)),
             sample,
             spp: spp.max(1),
+            base: 0,
+            salt: 0,
+            dim: 0,
+        }
+    }
+
+    /// The sampler for `sample` of pixel `pixel` when the pixel's sample count is not known
+    /// beforehand (adaptive sampling). Samples come in batches of `batch`; batch b takes the
+    /// sequence points b * batch .. (b + 1) * batch, shuffled by a permutation of its own, so
+    /// whenever a pixel stops after a whole batch its points of every dimension pair are a
+    /// prefix of the R2 sequence, stratified at that count (a prefix of one permutation of all
+    /// `spp` points, [`Self::new`], is only a random subset). With `batch` >= the samples
+    /// taken it is [`Self::new`] with `spp = batch`.
+    pub fn progressive(seed: u64, pixel: u64, sample: u32, batch: u32) -> Self {
+        let batch = batch.max(1);
+        let b = sample / batch;
+        PixelSampler {
+            key: mix64(seed ^ mix64(pixel)),
+            sample: sample % batch,
+            spp: batch,
+            base: b * batch,
+            salt: if b == 0 { 0 } else { mix64(b as u64) },
             dim: 0,
         }
     }
@@ -89,8 +117,8 @@ impl PixelSampler {
     pub fn get_2d(&mut self) -> [f32; 2] {
         let h = mix64(self.key ^ (self.dim as u64).wrapping_mul(0xd6e8_feb8_6659_fd93));
         self.dim += 1;
-        let idx = permute(self.sample, self.spp, h as u32);
-        let n = idx as f64;
+        let idx = permute(self.sample, self.spp, (h ^ self.salt) as u32);
+        let n = self.base as f64 + idx as f64;
         let sx = (h >> 32) as f64 / 4_294_967_296.0;
         let sy = ((h >> 8) & 0xff_ffff) as f64 / 16_777_216.0;
         let x = (0.5 + R2_A1 * n + sx).fract();
@@ -143,6 +171,44 @@ mod tests {
         }
         let empty = cells.iter().filter(|&&c| c == 0).count();
         assert!(empty <= 12, "{empty} of 64 cells empty");
+    }
+
+    #[test]
+    fn progressive_prefixes_are_stratified_where_a_prefix_of_one_permutation_is_not() {
+        // A pixel that stops after 16 of at most 64 samples: count the empty cells of a 4 x 4
+        // grid of one dimension pair over many pixels. Progressive batches of 16 hold the first
+        // 16 or 32 sequence points; the first 16 of a 64-point permutation are a random subset
+        // (iid uniform points leave 16 * (15/16)^16 = 5.7 of 16 cells empty on average; 16 R2 points
+        // leave about 2, R2 not being a (0, 4, 2)-net).
+        let empty = |point: &dyn Fn(u64, u32) -> [f32; 2], n: u32| -> f64 {
+            let mut total = 0;
+            for pixel in 0..200u64 {
+                let mut cells = [0u32; 16];
+                for s in 0..n {
+                    let [x, y] = point(pixel, s);
+                    cells[(y * 4.0) as usize * 4 + (x * 4.0) as usize] += 1;
+                }
+                total += cells.iter().filter(|&&c| c == 0).count();
+            }
+            total as f64 / 200.0
+        };
+        let dim1 = |mut smp: PixelSampler| {
+            smp.get_2d();
+            smp.get_2d()
+        };
+        let prog = |p: u64, s: u32| dim1(PixelSampler::progressive(9, p, s, 16));
+        let prefix = |p: u64, s: u32| dim1(PixelSampler::new(9, p, s, 64));
+        let (e_prog, e_prefix) = (empty(&prog, 16), empty(&prefix, 16));
+        assert!(e_prog < 2.5 && e_prefix > 4.0, "{e_prog} {e_prefix}");
+        // After two batches (32 points) still far better than 32 of the 64-point permutation.
+        let (p32, q32) = (empty(&prog, 32), empty(&prefix, 32));
+        assert!(p32 < 0.5 * q32, "{p32} {q32}");
+        // The first batch is the fixed-spp sampler.
+        for s in 0..16 {
+            let mut a = PixelSampler::progressive(3, 5, s, 16);
+            let mut b = PixelSampler::new(3, 5, s, 16);
+            assert_eq!((a.get_2d(), a.get_2d()), (b.get_2d(), b.get_2d()));
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ fn settings(spp: u32) -> RenderSettings {
         seed: 11,
         path: PathSettings::default(),
         threads: 2,
+        adaptive: None,
     }
 }
 

@@ -147,6 +147,7 @@ fn embree_images_are_identical_with_one_and_two_threads() {
         seed: 5,
         path: PathSettings::default(),
         threads,
+        adaptive: None,
     };
     // Two separate builds as well: the BVH must not depend on anything but the scene.
     let p1 = PreparedScene::build_with(&scene, Backend::Embree).unwrap();
