@@ -21,8 +21,10 @@
 //!
 //! [render]
 //! resolution = 512
-//! spp = 16
+//! spp = 16                  # with noise_threshold: the most samples a pixel takes
 //! lightings = ["sun", "overcast"]
+//! noise_threshold = 0.1     # adaptive sampling (default: off, every pixel takes spp)
+//! min_spp = 16              # adaptive: samples before a pixel may stop
 //!
 //! [annotate]
 //! min_pixels = 30
@@ -218,8 +220,17 @@ impl Default for PileSection {
 pub struct RenderSection {
     /// Image width and height, pixels (square top-down view of the container).
     pub resolution: u32,
-    /// Samples per pixel.
+    /// Samples per pixel; with `noise_threshold`, the most a pixel takes.
     pub spp: u32,
+    /// Adaptive sampling: a pixel stops once its estimated relative standard error is below
+    /// this (see `ballast_render::Adaptive`); `None` = every pixel takes `spp`. Left out of
+    /// the written config when unset, so configs and manifests of fixed-spp datasets stay as
+    /// they were (a dataset made before the key existed still resumes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_threshold: Option<f32>,
+    /// Adaptive sampling: samples every pixel takes before it may stop (default 16).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_spp: Option<u32>,
     /// Lighting conditions, one image each: `sun`, `overcast`, `shade`, `hdr:FILE`.
     pub lightings: Vec<String>,
     /// `pinhole` (default) or `orthographic` (line-scan).
@@ -233,10 +244,19 @@ impl Default for RenderSection {
         RenderSection {
             resolution: 512,
             spp: 16,
+            noise_threshold: None,
+            min_spp: None,
             lightings: vec!["sun".into(), "overcast".into()],
             camera: "pinhole".into(),
             textures: None,
         }
+    }
+}
+
+impl RenderSection {
+    /// `min_spp`, or its default 16.
+    pub fn adaptive_min_spp(&self) -> u32 {
+        self.min_spp.unwrap_or(16)
     }
 }
 
@@ -409,6 +429,22 @@ impl Config {
         if r.spp == 0 {
             return Err(bad("render.spp", 0, "must be at least 1"));
         }
+        if let Some(t) = r.noise_threshold {
+            if !(t > 0.0 && t.is_finite()) {
+                return Err(bad(
+                    "render.noise_threshold",
+                    t,
+                    "must be a positive number",
+                ));
+            }
+            if r.adaptive_min_spp() < 2 {
+                return Err(bad(
+                    "render.min_spp",
+                    r.adaptive_min_spp(),
+                    "must be at least 2 (a variance needs two samples)",
+                ));
+            }
+        }
         if r.lightings.is_empty() {
             return Err(bad("render.lightings", "[]", "name at least one lighting"));
         }
@@ -513,6 +549,31 @@ mod tests {
         assert_eq!(c, Config::default());
         assert_eq!(c.scene_ids(), ["s00000-fi7", "s00001-fi23", "s00002-fi39"]);
         assert_eq!(Config::parse(&c.to_toml(), "rt.toml").unwrap(), c);
+    }
+
+    #[test]
+    fn adaptive_sampling_keys_are_checked_and_left_out_when_unset() {
+        let c = Config::parse("[render]\nnoise_threshold = 0.1\nmin_spp = 8\n", "a.toml").unwrap();
+        assert_eq!(c.render.noise_threshold, Some(0.1));
+        assert_eq!(c.render.adaptive_min_spp(), 8);
+        assert_eq!(Config::parse(&c.to_toml(), "rt.toml").unwrap(), c);
+        // A fixed-spp config writes exactly what it wrote before the keys existed, so its
+        // datasets still resume.
+        let plain = Config::default().to_toml();
+        assert!(
+            !plain.contains("noise_threshold") && !plain.contains("min_spp"),
+            "{plain}"
+        );
+        for (text, key, value) in [
+            ("noise_threshold = 0.0", "render.noise_threshold", "0"),
+            ("noise_threshold = -0.5", "render.noise_threshold", "-0.5"),
+            ("noise_threshold = 0.1\nmin_spp = 1", "render.min_spp", "1"),
+        ] {
+            let e = Config::parse(&format!("[render]\n{text}\n"), "a.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key) && e.contains(value), "{text}: {e}");
+        }
     }
 
     #[test]

@@ -225,6 +225,13 @@ pub fn plan_scene(
     let settings = RenderSettings {
         spp: config.render.spp,
         seed: ballast_render::job::view_seed(recipe.render_seed, 0),
+        adaptive: config
+            .render
+            .noise_threshold
+            .map(|threshold| ballast_render::Adaptive {
+                threshold,
+                min_spp: config.render.adaptive_min_spp(),
+            }),
         ..RenderSettings::default()
     };
     Ok(ScenePlan {

@@ -36,6 +36,10 @@ pub struct Args {
     /// Samples per pixel.
     #[arg(long, value_name = "N")]
     spp: Option<u32>,
+    /// Adaptive sampling: a pixel stops once its estimated relative standard error is below
+    /// this (`render.noise_threshold`; --spp is then the most a pixel takes).
+    #[arg(long, value_name = "T")]
+    noise_threshold: Option<f32>,
     /// Generate only scenes i with i mod N = K (default: from SLURM_ARRAY_TASK_ID /
     /// JOB_COMPLETION_INDEX when set, else all).
     #[arg(long, value_name = "K/N")]
@@ -77,6 +81,9 @@ fn resolved_config(a: &Args) -> anyhow::Result<(Config, PathBuf)> {
     }
     if let Some(s) = a.spp {
         c.render.spp = s;
+    }
+    if let Some(t) = a.noise_threshold {
+        c.render.noise_threshold = Some(t);
     }
     c.validate()?;
     Ok((c, base))

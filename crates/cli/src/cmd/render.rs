@@ -15,6 +15,7 @@ use ballast_dataset::saved::{is_saved_scene, load_saved_scene};
 use ballast_render::integrator::PathSettings;
 use ballast_render::job::{run_job, run_job_on, RenderJob, TextureFolders, Views};
 use ballast_render::light::LightingSpec;
+use ballast_render::Adaptive;
 
 /// Arguments.
 #[derive(clap::Args)]
@@ -61,6 +62,13 @@ pub struct Args {
     /// Tile size of the image textures, metres.
     #[arg(long, default_value_t = 0.05)]
     pub texture_tile: f32,
+    /// Adaptive sampling: a pixel stops once its estimated relative standard error is below
+    /// this (--spp is then the most a pixel takes; see ballast_render::Adaptive). Default: off.
+    #[arg(long, value_name = "T")]
+    pub noise_threshold: Option<f32>,
+    /// Samples every pixel takes before adaptive sampling may stop it.
+    #[arg(long, value_name = "N", default_value_t = 16)]
+    pub min_spp: u32,
     /// Instead of rendering, write a procedural test scene with this many rocks to SCENE.
     #[arg(long)]
     pub demo: Option<usize>,
@@ -81,6 +89,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.max_depth == 0 {
         anyhow::bail!("--max-depth must be >= 1");
+    }
+    if let Some(t) = args.noise_threshold {
+        if !(t > 0.0 && t.is_finite()) {
+            anyhow::bail!("--noise-threshold {t} must be a positive number");
+        }
+        if args.min_spp < 2 {
+            anyhow::bail!("--min-spp {} must be >= 2", args.min_spp);
+        }
     }
     let t0 = std::time::Instant::now();
     let saved = if is_saved_scene(&args.scene) {
@@ -112,6 +128,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             max_depth: args.max_depth,
             ..PathSettings::default()
         },
+        adaptive: args.noise_threshold.map(|threshold| Adaptive {
+            threshold,
+            min_spp: args.min_spp,
+        }),
         textures: TextureFolders {
             rock: args.rock_textures.clone(),
             fines: args.fines_textures.clone(),
