@@ -10,7 +10,7 @@
 //! shade) and INDEX the scene of its plan; default `paper:0,paper:4,dense:0,dense:4` (fi7 and
 //! fi39 of both).
 //!
-//! What is rendered: `BENCH_WINDOWS` (4) square windows of `BENCH_WINDOW` (64) px of the
+//! What is rendered: `BENCH_WINDOWS` (4) square windows of `BENCH_WINDOW` (48) px of the
 //! full-resolution camera, centred on the quadrants' centres (1, 2 or 4 windows: the first
 //! ones of that list). Windows of the real camera keep the real pixel footprint (0.4 mm at the
 //! paper camera: grains and fines cells a few pixels wide), which a downscaled image would not;
@@ -26,7 +26,7 @@
 //! plus about that much.
 //!
 //! Measured: fixed spp `BENCH_SPPS` (8,16,32,64,128), and adaptive sampling at thresholds
-//! `BENCH_ADAPTIVE` (0.2,0.14,0.1,0.07) with at most `BENCH_MAX_SPP` (512) and at least
+//! `BENCH_ADAPTIVE` (0.1,0.07) with at most `BENCH_MAX_SPP` (256) and at least
 //! `BENCH_MIN_SPP` (16) samples, each `BENCH_REPEATS` (1) times (median CPU-s). Per render: the
 //! process's CPU seconds over all lightings (they share their paths), mean samples per pixel,
 //! and relMSE per lighting. `BENCH_THREADS` (0 = all cores). Results also go to
@@ -255,12 +255,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() {
     let scenes: Vec<String> = list("BENCH_SCENES", "paper:0,paper:4,dense:0,dense:4");
-    let side: u32 = env("BENCH_WINDOW", "64").parse().expect("BENCH_WINDOW");
+    let side: u32 = env("BENCH_WINDOW", "48").parse().expect("BENCH_WINDOW");
     let nwin: usize = env("BENCH_WINDOWS", "4").parse().expect("BENCH_WINDOWS");
     let ref_spp: u32 = env("BENCH_REF_SPP", "2048").parse().expect("BENCH_REF_SPP");
     let spps: Vec<u32> = list("BENCH_SPPS", "8,16,32,64,128");
-    let thresholds: Vec<f32> = list("BENCH_ADAPTIVE", "0.2,0.14,0.1,0.07");
-    let max_spp: u32 = env("BENCH_MAX_SPP", "512").parse().expect("BENCH_MAX_SPP");
+    let thresholds: Vec<f32> = list("BENCH_ADAPTIVE", "0.1,0.07");
+    let max_spp: u32 = env("BENCH_MAX_SPP", "256").parse().expect("BENCH_MAX_SPP");
     let min_spp: u32 = env("BENCH_MIN_SPP", "16").parse().expect("BENCH_MIN_SPP");
     let repeats: usize = env("BENCH_REPEATS", "1").parse().expect("BENCH_REPEATS");
     let threads: usize = env("BENCH_THREADS", "0").parse().expect("BENCH_THREADS");
