@@ -265,6 +265,48 @@ fn two_shards_plus_finalize_equal_one_unsharded_run() {
 }
 
 #[test]
+fn adaptive_sampling_gives_the_same_bytes_at_one_and_two_threads_and_in_two_shards() {
+    // 8 spp with a test after every 4 samples, so pixels do stop at different counts.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("adaptive.toml");
+    let text = common::TINY.replace("spp = 2\n", "spp = 8\nmin_spp = 4\n");
+    assert_ne!(text, common::TINY);
+    std::fs::write(&cfg, text).unwrap();
+    let flag = ["--noise-threshold", "0.3"];
+    let whole = dir.path().join("whole");
+    ok(&generate(
+        &cfg,
+        &whole,
+        &[&["--threads", "1"][..], &flag].concat(),
+    ));
+    let config = std::fs::read_to_string(whole.join("config.toml")).unwrap();
+    assert!(config.contains("noise_threshold = 0.3"), "{config}");
+    // Adaptive sampling did act: some pixels of the top view stopped at 4 samples, others not.
+    let scene: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(whole.join("scenes/s00000-fi7/scene.json")).unwrap(),
+    )
+    .unwrap();
+    let samples = scene["timings"]["render_stats"]["samples"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        samples < 96 * 96 * 8 && samples > 96 * 96 * 4,
+        "{samples} samples: no pixel stopped early, or none went on"
+    );
+    let sharded = dir.path().join("sharded");
+    for shard in ["1/2", "0/2"] {
+        let args = [&["--threads", "2", "--shard", shard][..], &flag].concat();
+        ok(&generate(&cfg, &sharded, &args));
+    }
+    ok(&generate(
+        &cfg,
+        &sharded,
+        &[&["--finalize"][..], &flag].concat(),
+    ));
+    assert_same(&whole, &sharded);
+}
+
+#[test]
 fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = tiny_config(dir.path(), "\n[render]\nspp = 2\n");
