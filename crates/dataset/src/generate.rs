@@ -52,6 +52,8 @@ pub struct Overrides {
     pub resolution: Option<u32>,
     /// Samples per pixel.
     pub spp: Option<u32>,
+    /// Adaptive sampling's noise threshold (`render.noise_threshold`).
+    pub noise_threshold: Option<f32>,
 }
 
 /// One run of `generate`.
@@ -180,6 +182,9 @@ pub fn resolve_config(
     }
     if let Some(s) = o.spp {
         c.render.spp = s;
+    }
+    if let Some(t) = o.noise_threshold {
+        c.render.noise_threshold = Some(t);
     }
     c.validate()?;
     Ok((c, base))

@@ -100,6 +100,8 @@ fn generate(
             seed,
             resolution,
             spp,
+            // Set through the config (`render.noise_threshold`); no keyword of its own yet.
+            noise_threshold: None,
         },
         out,
         shard,

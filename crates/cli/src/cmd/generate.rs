@@ -36,6 +36,10 @@ pub struct Args {
     /// Samples per pixel.
     #[arg(long, value_name = "N")]
     spp: Option<u32>,
+    /// Adaptive sampling: a pixel stops once its estimated relative standard error is below
+    /// this (`render.noise_threshold`; --spp is then the most a pixel takes).
+    #[arg(long, value_name = "T")]
+    noise_threshold: Option<f32>,
     /// Generate only scenes i with i mod N = K (default: from SLURM_ARRAY_TASK_ID /
     /// JOB_COMPLETION_INDEX when set, else all).
     #[arg(long, value_name = "K/N")]
@@ -131,6 +135,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         seed: a.seed,
         resolution: a.resolution,
         spp: a.spp,
+        noise_threshold: a.noise_threshold,
     };
     // The config is checked before anything else happens (the thread pool, the shard).
     resolve_config(&config, &overrides)?;
