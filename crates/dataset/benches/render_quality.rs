@@ -42,24 +42,8 @@ use ballast_render::film::Film;
 use ballast_render::quality::{mean_of, rel_mse, rel_mse_of_mean};
 use ballast_render::{render_window, Adaptive, PixelRect, PreparedScene, RenderSettings};
 
-/// Process CPU time (user + system) in seconds, from /proc/self/stat (Linux, USER_HZ = 100).
-fn cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let Some(rest) = s.rfind(')').map(|k| &s[k + 2..]) else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let field = |k: usize| {
-        f.get(k)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (field(11) + field(12)) / 100.0
-}
-
-fn env(k: &str, d: &str) -> String {
-    std::env::var(k).unwrap_or_else(|_| d.to_string())
-}
+mod common;
+use common::{cpu_seconds, env};
 
 fn list<T: std::str::FromStr>(k: &str, d: &str) -> Vec<T> {
     env(k, d)

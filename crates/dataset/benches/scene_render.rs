@@ -21,24 +21,8 @@ use ballast_dataset::scene::plan_scene;
 use ballast_render::render::render_setups;
 use ballast_render::{PreparedScene, RenderSettings};
 
-/// Process CPU time (user + system) in seconds, from /proc/self/stat (Linux, USER_HZ = 100).
-fn cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let Some(rest) = s.rfind(')').map(|k| &s[k + 2..]) else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let field = |k: usize| {
-        f.get(k)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (field(11) + field(12)) / 100.0
-}
-
-fn env(k: &str, d: &str) -> String {
-    std::env::var(k).unwrap_or_else(|_| d.to_string())
-}
+mod common;
+use common::{cpu_seconds, env};
 
 /// The scene `BENCH_FI` / `BENCH_LAYOUT` / `BENCH_RES` / `BENCH_SPP` / `BENCH_LIGHTINGS` describe.
 fn default_config() -> Config {

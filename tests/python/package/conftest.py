@@ -16,35 +16,8 @@ import pytest
 
 import ballast_synth
 
-# Small enough for a debug-profile build on 2 cores: two sparse scenes of 30-40 rocks, 96 px,
-# 2 spp, three lightings (six images).
-TINY = """
-seed = 3
-gradations = ["fi7", "fi39"]
-scenes_per_gradation = 1
-
-[library]
-count = 12
-seed = 5
-
-[pile]
-layout = "sparse"
-count_min = 30
-count_max = 40
-container_m = [0.3, 0.3]
-
-[render]
-resolution = 96
-spp = 2
-lightings = ["sun", "overcast", "sun"]
-
-[annotate]
-min_pixels = 10
-pointcloud_points = 20000
-oblique_views = 2
-oblique_resolution = 64
-heightmap_resolution = 64
-"""
+# The CLI tests' tiny dataset, one file for both.
+TINY = (Path(__file__).resolve().parents[2] / "fixtures" / "tiny.toml").read_text()
 
 
 @pytest.fixture(scope="session")

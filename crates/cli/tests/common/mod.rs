@@ -23,33 +23,7 @@ pub fn repo_file(rel: &str) -> PathBuf {
 }
 
 /// Small enough for the dev profile: a sparse layer of a few dozen rocks, 96 px images.
-pub const TINY: &str = r#"
-seed = 3
-gradations = ["fi7", "fi39"]
-scenes_per_gradation = 1
-
-[library]
-count = 12
-seed = 5
-
-[pile]
-layout = "sparse"
-count_min = 30
-count_max = 40
-container_m = [0.3, 0.3]
-
-[render]
-resolution = 96
-spp = 2
-lightings = ["sun", "overcast", "sun"]
-
-[annotate]
-min_pixels = 10
-pointcloud_points = 20000
-oblique_views = 2
-oblique_resolution = 64
-heightmap_resolution = 64
-"#;
+pub const TINY: &str = include_str!("../../../../tests/fixtures/tiny.toml");
 
 /// Writes `dir/tiny.toml`: [`TINY`] followed by `extra`.
 pub fn tiny_config(dir: &Path, extra: &str) -> PathBuf {
