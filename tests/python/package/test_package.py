@@ -60,11 +60,13 @@ def test_a_bad_config_raises_naming_key_and_line_and_completed_scenes_stay(
     shutil.copytree(datasets["py"], out)
     before = snapshot(out / "scenes")
     bad = work / "bad.toml"
-    bad.write_text((work / "tiny.toml").read_text().replace("spp = 2", "spp = 2\nsppp = 4"))
+    text = (work / "tiny.toml").read_text().replace("spp = 2", "spp = 2\nsppp = 4")
+    bad.write_text(text)
+    line = text.splitlines().index("sppp = 4") + 1
     with pytest.raises(BallastError) as e:
         ballast_synth.generate(bad, out=out, progress=False)
     msg = str(e.value)
-    assert "bad.toml" in msg and "sppp" in msg and "line 19" in msg, msg
+    assert "bad.toml" in msg and "sppp" in msg and f"line {line}" in msg, msg
     # The CLI says the same.
     r = subprocess.run([str(cli), "generate", "--config", str(bad), "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 1 and r.stderr.strip() == f"error: {msg}", r.stderr
