@@ -35,4 +35,12 @@ impl Film {
     pub fn mean(&self) -> Vec3 {
         self.pixels.iter().copied().sum::<Vec3>() / self.pixels.len().max(1) as f32
     }
+
+    /// The bit pattern of every channel of every pixel: what "the same bytes" compares.
+    pub fn bits(&self) -> Vec<u32> {
+        self.pixels
+            .iter()
+            .flat_map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    }
 }

@@ -9,6 +9,32 @@ use glam::{Quat, Vec3A};
 use crate::material::{Look, Material, RockLook};
 use crate::scene::{Container, Grain, HeightField, Instance, RenderScene, ShapeMesh, Transform};
 
+/// A cube of side `side` standing on the floor of a `floor` x `floor` container, floor and
+/// cube of albedo 0.5: the scene of the shadow and convergence tests.
+pub fn cube_on_floor(floor: f32, side: f32) -> RenderScene {
+    RenderScene {
+        container: Container {
+            size: [floor, floor],
+            wall_height: 2.0,
+        },
+        shapes: vec![cube_mesh()],
+        instances: vec![Instance {
+            shape: 0,
+            transform: Transform {
+                rotation: [0.0, 0.0, 0.0, 1.0],
+                translation: [0.0, 0.0, side / 2.0],
+                scale: side,
+            },
+            particle_id: 1,
+            material: 0,
+        }],
+        fines: None,
+        grains: vec![],
+        materials: vec![Material::constant([0.5; 3], 0.0)],
+        floor_material: 0,
+    }
+}
+
 /// A unit cube centred on the origin (side 1), 12 outward-wound triangles.
 pub fn cube_mesh() -> ShapeMesh {
     let v: Vec<[f32; 3]> = (0..8)

@@ -4,7 +4,7 @@ use ballast_render::camera::Camera;
 use ballast_render::integrator::PathSettings;
 use ballast_render::light::LightingSpec;
 use ballast_render::material::Material;
-use ballast_render::test_scene::{cube_mesh, rock_scene};
+use ballast_render::test_scene::{cube_mesh, cube_on_floor, rock_scene};
 use ballast_render::{Container, Instance, PreparedScene, RenderScene, RenderSettings, Transform};
 use glam::{DQuat, DVec3};
 
@@ -146,13 +146,7 @@ fn image_is_identical_with_one_and_two_threads() {
     let a = ballast_render::render(&prepared, &cam, &l, &s1).unwrap();
     let b = ballast_render::render(&prepared, &cam, &l, &s2).unwrap();
     for k in 0..2 {
-        let bits = |f: &ballast_render::film::Film| {
-            f.pixels
-                .iter()
-                .flat_map(|p| p.to_array().map(f32::to_bits))
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(bits(&a.images[k].1), bits(&b.images[k].1));
+        assert_eq!(a.images[k].1.bits(), b.images[k].1.bits());
     }
     assert_eq!(a.passes, b.passes);
     // A different seed changes the noise (the comparison above is not vacuous).
@@ -301,27 +295,7 @@ fn bad_scene_indices_are_reported_with_the_field() {
 fn sun_shadow_of_a_box_falls_where_the_geometry_puts_it() {
     // Box of side 0.1 on the floor, sun at 45° elevation from +x: the floor within 0.1 m
     // on the -x side of the box is in shadow, far from it is lit.
-    let scene = RenderScene {
-        container: Container {
-            size: [0.6, 0.6],
-            wall_height: 2.0,
-        },
-        shapes: vec![cube_mesh()],
-        instances: vec![Instance {
-            shape: 0,
-            transform: Transform {
-                rotation: [0.0, 0.0, 0.0, 1.0],
-                translation: [0.0, 0.0, 0.05],
-                scale: 0.1,
-            },
-            particle_id: 1,
-            material: 0,
-        }],
-        fines: None,
-        grains: vec![],
-        materials: vec![Material::constant([0.5; 3], 0.0)],
-        floor_material: 0,
-    };
+    let scene = cube_on_floor(0.6, 0.1);
     let prepared = PreparedScene::build(&scene).unwrap();
     let cam = Camera::top_down_orthographic(&scene.container, 60, 60, 1.0);
     let sun = LightingSpec::SunOnly {

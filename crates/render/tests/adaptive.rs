@@ -5,11 +5,8 @@
 use ballast_render::camera::Camera;
 use ballast_render::integrator::PathSettings;
 use ballast_render::light::{LightSetup, LightingSpec};
-use ballast_render::material::Material;
-use ballast_render::test_scene::{cube_mesh, rock_scene, scatter_grains};
-use ballast_render::{
-    Adaptive, Container, Instance, PixelRect, PreparedScene, RenderScene, RenderSettings, Transform,
-};
+use ballast_render::test_scene::{cube_on_floor, rock_scene, scatter_grains};
+use ballast_render::{Adaptive, PixelRect, PreparedScene, RenderScene, RenderSettings};
 
 fn adaptive(spp: u32, threshold: f32, min_spp: u32, threads: usize) -> RenderSettings {
     RenderSettings {
@@ -19,13 +16,6 @@ fn adaptive(spp: u32, threshold: f32, min_spp: u32, threads: usize) -> RenderSet
         threads,
         adaptive: Some(Adaptive { threshold, min_spp }),
     }
-}
-
-fn bits(f: &ballast_render::film::Film) -> Vec<u32> {
-    f.pixels
-        .iter()
-        .flat_map(|p| p.to_array().map(f32::to_bits))
-        .collect()
 }
 
 #[test]
@@ -42,8 +32,8 @@ fn adaptive_images_are_identical_at_one_and_two_threads_and_in_windows() {
     let b = ballast_render::render(&prepared, &cam, &l, &adaptive(64, 0.08, 8, 2)).unwrap();
     for (k, light) in l.iter().enumerate() {
         assert_eq!(
-            bits(&a.images[k].1),
-            bits(&b.images[k].1),
+            a.images[k].1.bits(),
+            b.images[k].1.bits(),
             "{}",
             light.name()
         );
@@ -103,7 +93,7 @@ fn adaptive_sampling_without_stops_is_the_fixed_spp_render_up_to_noise() {
     let a = ballast_render::render(&prepared, &cam, &l, &fixed(16)).unwrap();
     let b = ballast_render::render(&prepared, &cam, &l, &adaptive(16, 1e-30, 16, 2)).unwrap();
     for k in 0..l.len() {
-        assert_eq!(bits(&a.images[k].1), bits(&b.images[k].1));
+        assert_eq!(a.images[k].1.bits(), b.images[k].1.bits());
     }
     assert_eq!(a.stats.rays, b.stats.rays);
     // A threshold no estimate reaches: every pixel takes all 64 samples, in four batches of
@@ -119,7 +109,7 @@ fn adaptive_sampling_without_stops_is_the_fixed_spp_render_up_to_noise() {
             "{}: mean {mb} against {ma}",
             light.name()
         );
-        assert_ne!(bits(&a.images[k].1), bits(&b.images[k].1));
+        assert_ne!(a.images[k].1.bits(), b.images[k].1.bits());
     }
 }
 
@@ -141,29 +131,9 @@ fn bad_adaptive_settings_are_refused_with_the_value() {
     }
 }
 
-/// A white-ish plane (albedo 0.5) with a 6 cm cube standing on it, lit by the sun alone.
+/// A white-ish plane (albedo 0.5) with a 6 cm cube standing on it.
 fn cube_on_plane() -> RenderScene {
-    RenderScene {
-        container: Container {
-            size: [0.4, 0.4],
-            wall_height: 2.0,
-        },
-        shapes: vec![cube_mesh()],
-        instances: vec![Instance {
-            shape: 0,
-            transform: Transform {
-                rotation: [0.0, 0.0, 0.0, 1.0],
-                translation: [0.0, 0.0, 0.03],
-                scale: 0.06,
-            },
-            particle_id: 1,
-            material: 0,
-        }],
-        fines: None,
-        grains: vec![],
-        materials: vec![Material::constant([0.5; 3], 0.0)],
-        floor_material: 0,
-    }
+    cube_on_floor(0.4, 0.06)
 }
 
 #[test]

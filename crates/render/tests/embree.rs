@@ -127,13 +127,6 @@ fn embree_hits_agree_with_obvhs_on_random_rays() {
     );
 }
 
-fn bits(f: &ballast_render::film::Film) -> Vec<u32> {
-    f.pixels
-        .iter()
-        .flat_map(|p| p.to_array().map(f32::to_bits))
-        .collect()
-}
-
 #[test]
 fn embree_images_are_identical_with_one_and_two_threads() {
     let scene = scene();
@@ -155,7 +148,7 @@ fn embree_images_are_identical_with_one_and_two_threads() {
     let a = ballast_render::render(&p1, &cam, &l, &settings(1)).unwrap();
     let b = ballast_render::render(&p2, &cam, &l, &settings(2)).unwrap();
     for k in 0..l.len() {
-        assert_eq!(bits(&a.images[k].1), bits(&b.images[k].1), "lighting {k}");
+        assert_eq!(a.images[k].1.bits(), b.images[k].1.bits(), "lighting {k}");
     }
     assert_eq!(a.passes, b.passes);
     assert!(a.passes.instance.iter().any(|&i| i > 0), "rocks in view");
