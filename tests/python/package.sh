@@ -30,6 +30,15 @@ rm -rf "$fresh"
 "$fresh/bin/ballast-synth" --version
 "$fresh/bin/python" -c "import ballast_synth as b; assert b.gradation('fi23')['name']"
 
+# `pip install .` from the source tree (maturin's PEP 517 backend; the dev profile again, so the
+# build above is reused) gives the same package and command.
+src=target/py/fresh-src
+rm -rf "$src"
+"$py" -m venv "$src"
+MATURIN_PEP517_ARGS="--profile dev" "$src/bin/pip" install --quiet --disable-pip-version-check .
+"$src/bin/ballast-synth" --version
+"$src/bin/python" -c "import ballast_synth as b, sys; assert b.gradation('fi23')['name']; assert b.__version__ == sys.argv[1].split()[-1], (b.__version__, sys.argv[1])" "$("$fresh/bin/ballast-synth" --version)"
+
 "$venv/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps "$wheel"
 cargo build --quiet -p ballast-synth
 BALLAST_CLI="$PWD/target/debug/ballast-synth" "$venv/bin/python" -m pytest -q -p no:cacheprovider \

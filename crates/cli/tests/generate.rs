@@ -10,6 +10,7 @@ use std::process::Stdio;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use ballast_dataset::document::{SceneDocument, FORMAT, VERSION};
 use common::{assert_same, bin, check_with_python_tools, generate, ok, snapshot, tiny_config};
 
 /// One reference dataset (2 threads), shared by the tests of this file.
@@ -74,8 +75,19 @@ fn dataset_has_every_output_of_the_layout() {
         ] {
             assert!(d.join(f).is_file(), "{scene}/{f}");
         }
-        let s: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(d.join("scene.json")).unwrap()).unwrap();
+        let bytes = std::fs::read(d.join("scene.json")).unwrap();
+        // The file is exactly one typed scene document (the one `pile` writes too): parsing
+        // and writing it back loses or adds nothing.
+        let doc: SceneDocument = serde_json::from_slice(&bytes).unwrap();
+        let mut again = serde_json::to_vec_pretty(&doc).unwrap();
+        again.push(b'\n');
+        assert!(
+            again == bytes,
+            "{scene}/scene.json is not one SceneDocument"
+        );
+        assert_eq!((doc.format.as_str(), doc.version), (FORMAT, VERSION));
+        assert!(doc.summary.is_some() && doc.recipe.is_some() && doc.cameras.is_some());
+        let s: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
         let n = s["particles"].as_array().unwrap().len();
         assert!((30..=40).contains(&n), "{n} particles");
         assert_eq!(std::fs::read_dir(d.join("meshes")).unwrap().count(), n);

@@ -3,6 +3,8 @@
 use std::path::Path;
 use std::process::Command;
 
+use ballast_dataset::document::{SceneDocument, FORMAT, VERSION};
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ballast-synth"))
 }
@@ -37,7 +39,10 @@ fn run_pile(out: &Path, threads: usize, gltf: bool) {
 /// differ between runs), as bytes.
 fn without_timings(path: &Path) -> Vec<u8> {
     let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
-    assert!(v["timings"]["settle_s"].is_number(), "timings recorded");
+    assert!(
+        v["timings"]["pile_detail"]["settle_s"].is_number(),
+        "timings recorded"
+    );
     v.as_object_mut().unwrap().remove("timings");
     serde_json::to_vec(&v).unwrap()
 }
@@ -57,22 +62,42 @@ fn pile_writes_scene_meshes_grains_and_glb_identically_on_one_and_two_threads() 
         std::fs::read(a.join("grains.bin")).unwrap(),
         std::fs::read(b.join("grains.bin")).unwrap()
     );
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(a.join("scene.json")).unwrap()).unwrap();
-    let parts = v["result"]["particles"].as_array().unwrap();
-    assert_eq!(parts.len(), 400);
-    let first = &parts[0];
-    for field in ["id", "shape", "size_mm", "mass_kg", "pose", "morphology"] {
-        assert!(!first[field].is_null(), "particle field {field} missing");
-    }
-    assert!(v["result"]["fines"]["params"]["height"].is_number());
+    let bytes = std::fs::read(a.join("scene.json")).unwrap();
+    // The same typed document as a generated scene's scene.json (generate.rs checks its round
+    // trip too), without the image parts: parsing and writing it back loses or adds nothing.
+    let doc: SceneDocument = serde_json::from_slice(&bytes).unwrap();
+    let mut again = serde_json::to_vec_pretty(&doc).unwrap();
+    again.push(b'\n');
+    assert_same_lines(&bytes, &again, "pile's scene.json");
+    assert_eq!((doc.format.as_str(), doc.version), (FORMAT, VERSION));
+    assert!(doc.summary.is_none() && doc.recipe.is_none() && doc.cameras.is_none());
+    let spec = &doc.pile_recipe.as_ref().unwrap().spec;
+    assert_eq!((spec.gradation.name.as_str(), spec.seed), ("fi23", 1));
+    assert_eq!(doc.particles.len(), 400);
+    assert!(doc
+        .particles
+        .iter()
+        .all(|p| !p.shape_name.is_empty() && p.mass_kg > 0.0));
+    assert!(doc.pile.fines.height > 0.0);
+    assert!(doc.psd.max_deviation.points <= 2.0);
+    assert!(doc.psd.realised_indices.fi > 0.0);
+    // `render` takes generated scenes only, and says so for a pile folder.
+    let o = bin()
+        .args(["render", "--out"])
+        .arg(dir.path().join("r"))
+        .arg(&a)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("pile folder"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let stats = doc.pile.stats.as_ref().unwrap();
+    assert_eq!(stats.coarse_count, 400);
     assert!(
-        v["result"]["psd"]["max_deviation"]["points"]
-            .as_f64()
-            .unwrap()
-            <= 2.0
+        stats.fines_balance_error.abs() < 1e-3,
+        "{}",
+        stats.fines_balance_error
     );
-    assert!(v["result"]["fouling"]["realised"]["fi"].is_number());
     // One world-space mesh per coarse particle, readable by the mesh crate.
     let m = ballast_mesh::read(&a.join("meshes/particle_0001.ply"), ballast_core::Unit::M).unwrap();
     assert!(!m.triangles.is_empty());
@@ -150,4 +175,27 @@ fn bad_pile_input_fails_with_a_clear_message() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     }
+}
+
+/// Panics at the first line where `written` and `reparsed` (the file parsed as a
+/// `SceneDocument` and written again) differ: a field the type does not know, or one it writes
+/// differently.
+fn assert_same_lines(written: &[u8], reparsed: &[u8], what: &str) {
+    let (a, b) = (
+        String::from_utf8_lossy(written),
+        String::from_utf8_lossy(reparsed),
+    );
+    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        assert_eq!(
+            x,
+            y,
+            "{what} is not one SceneDocument: line {} differs",
+            i + 1
+        );
+    }
+    assert_eq!(
+        a.lines().count(),
+        b.lines().count(),
+        "{what}: line counts differ"
+    );
 }

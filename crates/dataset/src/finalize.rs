@@ -9,8 +9,9 @@ use ballast_coco::{Category, Dataset};
 use serde::Serialize;
 use serde_json::{json, Value};
 
+use crate::document::SceneDocument;
 use crate::layout::{write_atomic, DatasetLayout};
-use crate::scene::{CocoFragment, SceneSummary};
+use crate::scene::CocoFragment;
 use crate::{io_err, DatasetError};
 
 /// One row of the per-gradation summary (the paper's Table 2).
@@ -81,12 +82,14 @@ pub fn finalize(
         let frag: CocoFragment = read_json(&dir.join("coco.json"))?;
         coco.images.extend(frag.images);
         coco.annotations.extend(frag.annotations);
-        let scene: Value = read_json(&dir.join("scene.json"))?;
-        let summary: SceneSummary = serde_json::from_value(scene["summary"].clone())
-            .map_err(|e| io_err(&dir.join("scene.json"), e))?;
+        let path = dir.join("scene.json");
+        let scene: SceneDocument = read_json(&path)?;
+        let summary = scene
+            .summary
+            .ok_or_else(|| io_err(&path, "no summary: not a scene made by `generate`"))?;
         summaries.push(summary);
-        if let Some(a) = scene["render"]["accel"].as_str() {
-            accels.insert(a.to_string());
+        if let Some(r) = scene.render {
+            accels.insert(r.accel);
         }
     }
     let coco_dir = layout.root.join("coco");

@@ -9,10 +9,12 @@
 
 pub mod appearance;
 pub mod config;
+pub mod document;
 pub mod finalize;
 pub mod generate;
 pub mod layout;
 pub mod photo;
+pub mod pile_folder;
 pub mod recipe;
 pub mod render_scene;
 pub mod run;

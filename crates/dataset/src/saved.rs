@@ -9,12 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
-use ballast_pile::{Container, FinesSurface, Grains, Particle};
+use ballast_pile::{Grains, Particle};
 use ballast_render::RenderScene;
 use ballast_shapes::Library;
-use serde::Deserialize;
 
 use crate::config::Config;
+use crate::document::SceneDocument;
 use crate::recipe::SceneRecipe;
 use crate::render_scene::{build_parts, PileParts};
 
@@ -44,39 +44,14 @@ pub fn library_for(config: &Config, base: &Path) -> Result<Library, String> {
     }
 }
 
-/// The parts of `scene.json` the renderer needs.
-#[derive(Deserialize)]
-struct SceneFile {
-    recipe: SceneRecipe,
-    pile: PileSection,
-    particles: Vec<ParticleEntry>,
-}
-
-#[derive(Deserialize)]
-struct PileSection {
-    container: Container,
-    fines: FinesSurface,
-    small_particles: Vec<Particle>,
-}
-
-#[derive(Deserialize)]
-struct ParticleEntry {
-    id: u32,
-    shape: u32,
-    size_mm: f64,
-    mass_kg: f64,
-    translation: [f64; 3],
-    rotation: [f64; 4],
-    scale: f64,
-}
-
-/// Is `path` a generated scene: a folder holding `scene.json`, or such a `scene.json`?
+/// Is `path` a scene folder: a folder holding a scene document (`scene.json`), or such a
+/// file? A `pile` folder is one too, so that [`load_saved_scene`] can say why it cannot be
+/// re-rendered.
 pub fn is_saved_scene(path: &Path) -> bool {
     scene_json(path).is_some_and(|p| {
         std::fs::read_to_string(p)
             .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .is_some_and(|v| v.get("recipe").is_some() && v.get("particles").is_some())
+            .is_some_and(|t| serde_json::from_str::<SceneDocument>(&t).is_ok())
     })
 }
 
@@ -99,9 +74,13 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."));
-    let text = std::fs::read_to_string(&json).map_err(|e| format!("{}: {e}", json.display()))?;
-    let file: SceneFile =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json.display()))?;
+    let file = SceneDocument::read(&json)?;
+    let recipe = file.recipe.ok_or_else(|| {
+        format!(
+            "{}: a pile folder's scene (no render recipe: looks, lightings, seeds); only scenes made by `generate` can be re-rendered",
+            json.display()
+        )
+    })?;
     let root = dir
         .parent()
         .and_then(Path::parent)
@@ -129,19 +108,7 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
             config_path.display()
         )
     };
-    let particles: Vec<Particle> = file
-        .particles
-        .iter()
-        .map(|p| Particle {
-            id: p.id,
-            shape: p.shape,
-            scale: p.scale,
-            size: p.size_mm * 1e-3,
-            mass: p.mass_kg,
-            translation: p.translation,
-            rotation: p.rotation,
-        })
-        .collect();
+    let particles: Vec<Particle> = file.particles.iter().map(|p| p.particle()).collect();
     for p in particles.iter().chain(&file.pile.small_particles) {
         if p.shape >= n {
             return Err(bad_shape("particle", p.id, p.shape));
@@ -164,11 +131,11 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
             label_small: config.pile.layout == crate::config::LayoutName::Paper,
         },
         &lib,
-        &file.recipe,
+        &recipe,
     );
     Ok(SavedScene {
         dir,
-        recipe: file.recipe,
+        recipe,
         render,
     })
 }

@@ -25,9 +25,10 @@ use ballast_render::{output, PreparedScene, RenderSettings};
 use ballast_shapes::morphology::feret_box;
 use ballast_shapes::Library;
 use serde::{Deserialize, Serialize};
-use serde_json::{json, Value};
+use serde_json::json;
 
 use crate::config::{Config, LayoutName};
+use crate::document::{Cameras, LibraryRecord, RenderRecord, SceneDocument, Timings};
 use crate::recipe::SceneRecipe;
 use crate::render_scene;
 
@@ -152,6 +153,8 @@ pub fn world_mesh(p: &Particle, lib: &Library) -> TriMesh {
 pub struct ScenePlan {
     /// The scene's sampled recipe (looks, lightings, seeds).
     pub recipe: SceneRecipe,
+    /// What the pile was built from (besides the library).
+    pub spec: SceneSpec,
     /// The settled pile with its sampled and realised gradations.
     pub scene: ballast_pile::Scene,
     /// The renderer's input built from the pile.
@@ -249,6 +252,7 @@ pub fn plan_scene(
     };
     Ok(ScenePlan {
         recipe,
+        spec,
         scene,
         render: rs,
         top,
@@ -275,6 +279,7 @@ pub fn generate_scene(
     let t_pile = plan.pile_seconds;
     let ScenePlan {
         recipe,
+        spec,
         scene,
         render: rs,
         top,
@@ -575,52 +580,33 @@ pub fn generate_scene(
         dropped,
         points_3d,
     };
-    let particles: Vec<Value> = pile
-        .particles
-        .iter()
-        .map(|p| {
-            let m = lib.shapes[p.shape as usize].morphology.scaled(p.scale);
-            json!({
-                "id": p.id, "shape": p.shape, "size_mm": p.size * 1e3, "mass_kg": p.mass,
-                "translation": p.translation, "rotation": p.rotation, "scale": p.scale,
-                "morphology": m,
-            })
-        })
-        .collect();
-    let doc = json!({
-        "summary": summary,
-        "recipe": recipe,
-        "pile": {
-            "container": pile.container,
-            "density": pile.density,
-            "coverage": pile.coverage,
-            "mean_top_height_m": pile.mean_top_height,
-            "coarse_settle": pile.coarse_settle,
-            "small_settle": pile.small_settle,
-            "fines": pile.fines,
-            "small_particles": pile.small,
-            "grains": { "count": pile.grains.len(), "file": "grains.bin" },
-        },
-        "particles": particles,
-        "psd": {
-            "target": scene.target,
-            "realised": scene.realised,
-            "target_indices": scene.target_indices,
-            "realised_indices": scene.realised_indices,
-            "max_deviation": { "sieve_mm": scene.psd_max_deviation.0 * 1e3, "points": scene.psd_max_deviation.1 },
-        },
-        "cameras": { "top": top, "heightmap": hcam },
-        // Backends round differently, so a dataset's scenes must all come from one of them.
-        "render": { "accel": prepared.backend().name() },
-        "timings": {
-            "pile_s": t_pile, "render_s": t_render, "masks_s": t_masks,
-            "heightmap_pointcloud_s": t_labels, "export_s": t_export,
-            "total_s": t0.elapsed().as_secs_f64(), "pile_detail": pile.timings,
-            // Ray counts sit with the timings: their seconds vary run to run.
-            "render_stats": out.stats,
-        },
+    let library = LibraryRecord {
+        source: config.library.source.clone(),
+        shapes: lib.shapes.len(),
+        seed: (config.library.source == "builtin").then_some(config.library.seed),
+    };
+    let mut doc = SceneDocument::of_pile(&spec, &scene, lib, library, None)?;
+    doc.summary = Some(summary.clone());
+    doc.recipe = Some(recipe);
+    doc.cameras = Some(Cameras {
+        top,
+        heightmap: hcam,
     });
-    write_json(&dir.join("scene.json"), &doc)?;
+    doc.render = Some(RenderRecord {
+        accel: prepared.backend().name().to_string(),
+    });
+    doc.timings = Timings {
+        pile_s: Some(t_pile),
+        render_s: Some(t_render),
+        masks_s: Some(t_masks),
+        heightmap_pointcloud_s: Some(t_labels),
+        export_s: Some(t_export),
+        total_s: Some(t0.elapsed().as_secs_f64()),
+        pile_detail: Some(pile.timings),
+        render_stats: Some(out.stats),
+        library_s: None,
+    };
+    doc.write(&dir.join("scene.json"))?;
     Ok(summary)
 }
 

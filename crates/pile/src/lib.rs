@@ -13,7 +13,6 @@
 
 pub mod columns;
 pub mod fines;
-pub mod folder;
 pub mod gltf;
 pub mod grains;
 pub mod penetration;

@@ -61,7 +61,7 @@ fn size_pool(threads: usize) -> Result<(), GenerateError> {
 
 /// Generates (or resumes) a dataset; returns the run report as JSON.
 #[pyfunction]
-#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, shard=None, threads=None, progress=true, finalize=false))]
+#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, noise_threshold=None, shard=None, shards=None, threads=None, progress=true, finalize=false))]
 #[allow(clippy::too_many_arguments)] // Python keyword arguments, one per option
 fn generate(
     py: Python<'_>,
@@ -74,7 +74,9 @@ fn generate(
     seed: Option<u64>,
     resolution: Option<u32>,
     spp: Option<u32>,
+    noise_threshold: Option<f32>,
     shard: Option<String>,
+    shards: Option<u64>,
     threads: Option<usize>,
     progress: bool,
     finalize: bool,
@@ -88,9 +90,12 @@ fn generate(
         },
         (None, None) => ConfigSource::Default,
     };
+    // As the CLI: the argument, else the scheduler's (Slurm array, Kubernetes Indexed Job).
     let shard = match shard {
         Some(s) => s.parse::<Shard>().map_err(err)?,
-        None => Shard::ALL,
+        None => Shard::from_env(|k| std::env::var(k).ok(), shards)
+            .map_err(err)?
+            .unwrap_or(Shard::ALL),
     };
     let request = GenerateRequest {
         config,
@@ -100,8 +105,7 @@ fn generate(
             seed,
             resolution,
             spp,
-            // Set through the config (`render.noise_threshold`); no keyword of its own yet.
-            noise_threshold: None,
+            noise_threshold,
         },
         out,
         shard,

@@ -221,7 +221,7 @@ impl RenderSettings {
 }
 
 /// Counters of one render.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RenderStats {
     /// Rays cast for the RGB images (camera, bounce and shadow rays; passes excluded).
     pub rays: u64,

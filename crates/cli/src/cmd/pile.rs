@@ -1,6 +1,7 @@
 //! `ballast-synth pile --gradation fi23 --seed 1 [--layout paper|dense] --out DIR [--gltf]`:
-//! one settled ballast pile with its fines, written as `scene.json` (recipe + result, with
-//! wall-clock figures apart under "timings"), `meshes/particle_XXXX.ply` (world-space render
+//! one settled ballast pile with its fines, written as `scene.json` (the scene document that
+//! `generate` writes too, `ballast_dataset::document`, without the image parts; wall-clock
+//! figures apart under "timings"), `meshes/particle_XXXX.ply` (world-space render
 //! meshes of the coarse particles), `grains.bin` (see `ballast_pile::grains`) and, with
 //! `--gltf`, `scene.glb`.
 
@@ -8,8 +9,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use ballast_dataset::pile_folder::{write_folder, FolderOptions};
 use ballast_grading::spec::resolve_name;
-use ballast_pile::folder::{write_folder, FolderOptions};
 use ballast_pile::{build_scene, max_penetration, Layout, SceneSpec};
 use ballast_shapes::Library;
 

@@ -43,7 +43,9 @@ def generate(
     fi: Optional[Sequence[int]] = None,
     resolution: Optional[int] = None,
     spp: Optional[int] = None,
+    noise_threshold: Optional[float] = None,
     shard: Optional[str] = None,
+    shards: Optional[int] = None,
     threads: Optional[int] = None,
     progress: bool = True,
     finalize: bool = False,
@@ -52,10 +54,12 @@ def generate(
 
     ``config`` is a TOML file path, a dict with the TOML file's structure (relative paths in it
     resolve against the current directory), or ``None`` for the built-in defaults. ``scenes``
-    (per gradation), ``seed``, ``fi`` (the paper's gradations by fouling index), ``resolution``
-    and ``spp`` override the config as the CLI flags do; ``shard`` is ``"K/N"`` (default: all
-    scenes). ``threads`` sizes the worker pool once per process. ``progress`` prints one line
-    per stage and scene on stderr. The GIL is released while the scenes are made.
+    (per gradation), ``seed``, ``fi`` (the paper's gradations by fouling index), ``resolution``,
+    ``spp`` and ``noise_threshold`` (adaptive sampling, ``render.noise_threshold``) override the
+    config as the CLI flags do; ``shard`` is ``"K/N"``, by default taken like the CLI's from a
+    Slurm array task (``SLURM_ARRAY_TASK_ID`` / ``SLURM_ARRAY_TASK_COUNT``) or a Kubernetes
+    Indexed Job (``JOB_COMPLETION_INDEX`` of ``shards``), else all scenes. ``threads`` sizes the worker pool once per
+    process. ``progress`` prints one line per stage and scene on stderr. The GIL is released while the scenes are made.
 
     Returns the run report: the scene ids generated, skipped (already complete) and busy
     (another process is on them), the per-gradation table once the dataset is finalized, and
@@ -74,7 +78,9 @@ def generate(
         seed=seed,
         resolution=resolution,
         spp=spp,
+        noise_threshold=noise_threshold,
         shard=shard,
+        shards=shards,
         threads=threads,
         progress=progress,
         finalize=finalize,
