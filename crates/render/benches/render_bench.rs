@@ -8,7 +8,9 @@
 //!
 //! Environment: BENCH_RES (default 1000), BENCH_SPP (16), BENCH_ROCKS (500), BENCH_LIGHTINGS
 //! (sun), BENCH_THREADS (0 = all), BENCH_FINES (1), BENCH_GRAINS (0; e.g. 10000000 for the
-//! memory check), BENCH_OUT (folder for the images; unset = none).
+//! memory check), BENCH_FLAT (0; 1 = every material a constant albedo, what the GPU backend
+//! shades: `BALLAST_ACCEL=gpu BENCH_FLAT=1 cargo bench -p ballast-render --features gpu --bench
+//! render_bench`), BENCH_OUT (folder for the images; unset = none).
 
 use std::time::Instant;
 
@@ -49,6 +51,15 @@ fn main() {
     if grains > 0 {
         ballast_render::test_scene::scatter_grains(&mut scene, grains, 1);
     }
+    if env("BENCH_FLAT", 0u32) != 0 {
+        let n = scene.materials.len();
+        scene.materials = (0..n)
+            .map(|k| {
+                let v = 0.3 + 0.1 * (k % 4) as f32;
+                ballast_render::material::Material::constant([v, v * 0.95, v * 0.9], 0.35)
+            })
+            .collect();
+    }
     let t = Instant::now();
     let prepared = PreparedScene::build(&scene).expect("scene");
     let build = t.elapsed().as_secs_f64();
@@ -88,6 +99,13 @@ fn main() {
         rayon::current_num_threads()
     );
     println!("  grains           {grains}");
+    println!("  backend          {}", prepared.backend().name());
+    if let Some(d) = prepared.device() {
+        println!(
+            "  device           {} / {} / {}",
+            d.adapter, d.driver, d.api
+        );
+    }
     println!("  BVH build        {build:.3} s");
     println!("  peak RSS         {peak_mib:.0} MiB (whole process: scene, BVH, films, passes)");
     println!(

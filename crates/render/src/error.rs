@@ -35,6 +35,9 @@ pub enum RenderError {
         /// Why.
         reason: String,
     },
+    /// The GPU backend cannot run: no adapter, a device limit, or a scene feature it lacks.
+    #[error("GPU backend: {0}")]
+    Gpu(String),
     /// A particle id does not fit the 16-bit instance PNG.
     #[error(
         "particle id {id} does not fit a 16-bit instance PNG (ids must be <= 65535); \

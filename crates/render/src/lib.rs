@@ -7,6 +7,7 @@
 //! | [`scene`] | the typed input, [`RenderScene`]: shared shape meshes, instances, fines height field, grains, materials |
 //! | [`camera`] | top-down pinhole, orthographic (line scan), oblique ring; OpenCV intrinsics/extrinsics |
 //! | [`sampler`] | low-discrepancy per-pixel sampler keyed by (seed, pixel, sample, dimension) |
+//! | [`geometry`] | the backend-neutral lowering: shapes, instance / grain / floor / height-field records |
 //! | [`accel`] | two-level BVH (one BLAS per library shape, a TLAS over instances) behind the [`accel::Accel`] trait |
 //! | [`light`] | sun with finite angular size, analytic clear sky, CIE overcast, shade, HDR environment maps |
 //! | [`material`] | rough diffuse rock (Oren–Nayar), bump, procedural rock looks, triplanar image textures, texture mixing |
@@ -52,6 +53,9 @@ pub mod accel;
 pub mod camera;
 pub mod error;
 pub mod film;
+pub mod geometry;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod integrator;
 pub mod job;
 pub mod light;
@@ -71,7 +75,7 @@ mod chi2;
 
 pub use error::{RenderError, Result};
 pub use render::{
-    render, render_window, Adaptive, PixelRect, PreparedScene, RenderOutput, RenderSettings,
-    RenderStats, WindowOutput,
+    render, render_window, Adaptive, CpuRenderer, DeviceInfo, PixelRect, PreparedScene,
+    RenderOutput, RenderSettings, RenderStats, Renderer, WindowOutput,
 };
 pub use scene::{Container, Grain, HeightField, Instance, RenderScene, ShapeMesh, Transform};

@@ -3,13 +3,13 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use glam::{Vec3, Vec3A};
+use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::accel::height_field::HeightFieldAccel;
-use crate::accel::{Accel, Backend, InstanceRecord, TwoLevelBvh};
+use crate::accel::{Accel, Backend, TwoLevelBvh};
 use crate::camera::Camera;
 use crate::film::Film;
+use crate::geometry::SceneGeometry;
 use crate::integrator::{trace_sample, PathSettings};
 use crate::light::{LightSetup, LightingSpec};
 use crate::material::PreparedMaterial;
@@ -24,6 +24,61 @@ pub struct PreparedScene {
     accel: Box<dyn Accel>,
     backend: Backend,
     materials: Vec<PreparedMaterial>,
+    renderer: Box<dyn Renderer>,
+}
+
+/// What renders a prepared scene's images: the CPU path tracer ([`CpuRenderer`]) or, with the
+/// cargo feature `gpu`, the GPU one. Both read the same [`PreparedScene`] (the lowered
+/// geometry, materials and lights), so a backend adds only how it traces, never a second
+/// description of the scene. Passes come from the scene's CPU acceleration structure unless a
+/// renderer says otherwise: they are one exact ray per pixel.
+pub trait Renderer: Send + Sync {
+    /// The RGB images of `rect` under `lights` (inputs already checked).
+    fn render(
+        &self,
+        scene: &PreparedScene,
+        camera: &Camera,
+        lights: &[LightSetup],
+        settings: &RenderSettings,
+        rect: PixelRect,
+    ) -> Result<WindowOutput>;
+
+    /// The exact instance id, depth and normal passes (inside the caller's rayon pool).
+    fn passes(&self, scene: &PreparedScene, camera: &Camera) -> Passes {
+        render_passes(scene, camera)
+    }
+
+    /// The device that renders (`None` for the CPU), for `scene.json`.
+    fn device(&self) -> Option<DeviceInfo> {
+        None
+    }
+}
+
+/// The adapter a GPU render ran on: same seed and same adapter and driver give the same bytes.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct DeviceInfo {
+    /// Adapter name (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)").
+    pub adapter: String,
+    /// Driver name and version (e.g. "llvmpipe, Mesa 22.3.6 (LLVM 15.0.6)").
+    pub driver: String,
+    /// Graphics API the adapter was driven through (e.g. "Vulkan").
+    pub api: String,
+}
+
+/// The CPU path tracer ([`crate::integrator`]) over the scene's [`Accel`], on rayon.
+pub struct CpuRenderer;
+
+impl Renderer for CpuRenderer {
+    fn render(
+        &self,
+        scene: &PreparedScene,
+        camera: &Camera,
+        lights: &[LightSetup],
+        settings: &RenderSettings,
+        rect: PixelRect,
+    ) -> Result<WindowOutput> {
+        Ok(trace_rect(scene, camera, lights, settings, rect))
+    }
 }
 
 impl PreparedScene {
@@ -39,90 +94,38 @@ impl PreparedScene {
     /// As [`PreparedScene::build`], traced with `backend`.
     pub fn build_with(scene: &RenderScene, backend: Backend) -> Result<Self> {
         scene.validate()?;
-        let mut shapes: Vec<Vec<[Vec3A; 3]>> = scene
-            .shapes
-            .iter()
-            .map(|s| {
-                s.triangles
-                    .iter()
-                    .map(|t| t.map(|i| Vec3A::from(s.vertices[i as usize])))
-                    .collect()
-            })
-            .collect();
-        let mut records: Vec<InstanceRecord> =
-            Vec::with_capacity(scene.instances.len() + scene.grains.len() + 2);
-        for i in &scene.instances {
-            records.push(InstanceRecord {
-                rotation: normalised(i.transform.rotation),
-                translation: i.transform.translation,
-                scale: i.transform.scale,
-                shape: i.shape,
-                particle_id: i.particle_id,
-                material: i.material,
-            });
-        }
-        for g in &scene.grains {
-            records.push(InstanceRecord {
-                rotation: normalised(g.transform.rotation),
-                translation: g.transform.translation,
-                scale: g.transform.scale,
-                shape: g.shape,
-                particle_id: 0,
-                material: g.material,
-            });
-        }
-        let half = 1.5 * scene.container.size[0].max(scene.container.size[1]);
-        let floor_z = if scene.fines.is_some() { -1e-4 } else { 0.0 };
-        let (a, b, c, d) = (
-            Vec3A::new(-half, -half, floor_z),
-            Vec3A::new(half, -half, floor_z),
-            Vec3A::new(half, half, floor_z),
-            Vec3A::new(-half, half, floor_z),
-        );
-        shapes.push(vec![[a, b, c], [a, c, d]]);
-        records.push(InstanceRecord {
-            rotation: [0.0, 0.0, 0.0, 1.0],
-            translation: [0.0; 3],
-            scale: 1.0,
-            shape: shapes.len() as u32 - 1,
-            particle_id: 0,
-            material: scene.floor_material,
-        });
-        let height_field = scene.fines.as_ref().map(|h| {
-            let rec = InstanceRecord {
-                rotation: [0.0, 0.0, 0.0, 1.0],
-                translation: [0.0; 3],
-                scale: 1.0,
-                shape: u32::MAX,
-                particle_id: 0,
-                material: h.material,
-            };
-            (HeightFieldAccel::new(h), rec)
-        });
-        let accel: Box<dyn Accel> = match backend {
-            Backend::Obvhs => Box::new(TwoLevelBvh::build(&shapes, records, height_field)),
+        let geometry = SceneGeometry::lower(scene);
+        let materials = PreparedMaterial::prepare_all(&scene.materials)?;
+        let (accel, renderer): (Box<dyn Accel>, Box<dyn Renderer>) = match backend {
+            Backend::Obvhs => (
+                Box::new(TwoLevelBvh::from_geometry(geometry)),
+                Box::new(CpuRenderer),
+            ),
             #[cfg(feature = "embree")]
-            Backend::Embree => {
-                // Particles and the floor become Embree instances; the grains, possibly
-                // millions, one instance array (see `accel::embree`).
-                let mut records = records;
-                let floor = records.pop().expect("the floor record is last");
-                let grains = records.split_off(scene.instances.len());
-                records.push(floor);
-                Box::new(crate::accel::embree::EmbreeAccel::build(
-                    &shapes,
-                    records,
-                    grains,
-                    height_field,
-                )?)
-            }
+            Backend::Embree => (
+                Box::new(crate::accel::embree::EmbreeAccel::from_geometry(geometry)?),
+                Box::new(CpuRenderer),
+            ),
             #[cfg(not(feature = "embree"))]
             Backend::Embree => return Err(Backend::no_embree()),
+            #[cfg(feature = "gpu")]
+            Backend::Gpu => {
+                // The GPU traces the radiance; the exact passes (one ray per pixel) stay on the
+                // CPU's BVH, so they are the same bytes as with obvhs.
+                let gpu = crate::gpu::GpuRenderer::prepare(&geometry, &materials)?;
+                (
+                    Box::new(TwoLevelBvh::from_geometry(geometry)),
+                    Box::new(gpu),
+                )
+            }
+            #[cfg(not(feature = "gpu"))]
+            Backend::Gpu => return Err(Backend::no_gpu()),
         };
         Ok(PreparedScene {
             accel,
             backend,
-            materials: PreparedMaterial::prepare_all(&scene.materials)?,
+            materials,
+            renderer,
         })
     }
 
@@ -140,11 +143,11 @@ impl PreparedScene {
     pub fn materials(&self) -> &[PreparedMaterial] {
         &self.materials
     }
-}
 
-fn normalised(q: [f32; 4]) -> [f32; 4] {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    q.map(|x| x / n)
+    /// The device the images are rendered on (`None` for the CPU backends).
+    pub fn device(&self) -> Option<DeviceInfo> {
+        self.renderer.device()
+    }
 }
 
 /// Adaptive sampling: every pixel takes at least `min_spp` samples and stops, at most at
@@ -322,7 +325,7 @@ pub fn render_setups(
         height: camera.height,
     };
     let t0 = Instant::now();
-    let win = pool.install(|| trace_rect(scene, camera, lights, settings, full));
+    let win = pool.install(|| scene.renderer.render(scene, camera, lights, settings, full))?;
     let seconds = t0.elapsed().as_secs_f64();
     let images = lights
         .iter()
@@ -330,7 +333,7 @@ pub fn render_setups(
         .zip(win.films)
         .collect();
     let t1 = Instant::now();
-    let passes = pool.install(|| render_passes(scene, camera));
+    let passes = pool.install(|| scene.renderer.passes(scene, camera));
     let pass_seconds = t1.elapsed().as_secs_f64();
     Ok(RenderOutput {
         images,
@@ -373,7 +376,7 @@ pub fn render_window(
         )));
     }
     let pool = pool(settings)?;
-    Ok(pool.install(|| trace_rect(scene, camera, lights, settings, rect)))
+    pool.install(|| scene.renderer.render(scene, camera, lights, settings, rect))
 }
 
 /// Per-pixel running sums of one pixel's samples, for the adaptive test.

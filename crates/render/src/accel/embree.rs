@@ -35,6 +35,7 @@ use glam::{Mat3A, Vec3A};
 
 use super::height_field::HeightFieldAccel;
 use super::{Accel, Hit, InstanceRecord, Ray};
+use crate::geometry::{SceneGeometry, TopLevelRecords};
 use crate::{RenderError, Result};
 
 /// The Embree acceleration structure.
@@ -279,23 +280,33 @@ impl EmbreeAccel {
             return Err(embree_error("scene commit failed", err));
         }
 
-        let mut instances = instances;
         let top_count = first as usize + grains.as_ref().map_or(0, |g| g.grains.len());
-        let height_field = height_field.map(|(hf, rec)| {
-            instances.push(rec);
-            hf
-        });
+        let records = TopLevelRecords::new(instances, top_count, height_field);
         Ok(EmbreeAccel {
             top,
             _shapes: shape_scenes,
             _device: device,
             tris,
-            instances,
+            instances: records.records,
             grains,
-            height_field,
+            height_field: records.height_field,
             native: first as usize,
-            top_count,
+            top_count: records.top_count,
         })
+    }
+
+    /// [`EmbreeAccel::build`] over a lowered scene: particles and the floor as Embree
+    /// instances, the grains (possibly millions) as one instance array.
+    pub fn from_geometry(geometry: SceneGeometry) -> Result<Self> {
+        let SceneGeometry {
+            shapes,
+            mut instances,
+            grains,
+            floor,
+            height_field,
+        } = geometry;
+        instances.push(floor);
+        EmbreeAccel::build(&shapes, instances, grains, height_field)
     }
 
     /// Number of instance records.

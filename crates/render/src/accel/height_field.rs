@@ -38,6 +38,21 @@ impl HeightFieldAccel {
         }
     }
 
+    /// The grid as plain numbers, for upload to a GPU (which walks it with the same DDA):
+    /// origin (x, y), cell size, samples along x and y, heights row-major in y, and the
+    /// lowest and highest height.
+    pub fn parts(&self) -> ([f32; 2], f32, usize, usize, &[f32], f32, f32) {
+        (
+            self.origin,
+            self.cell,
+            self.nx,
+            self.ny,
+            &self.heights,
+            self.zmin,
+            self.zmax,
+        )
+    }
+
     #[inline]
     fn vertex(&self, i: usize, j: usize) -> Vec3A {
         Vec3A::new(

@@ -5,7 +5,8 @@
 //! BVHs: one BLAS per library shape, shared by all its instances, and a TLAS over instance
 //! bounding boxes; rays are carried into a shape's frame by the instance's inverse similarity.
 //! With the cargo feature `embree`, [`embree::EmbreeAccel`] implements the same layout on
-//! Embree 3 and becomes the default; [`Backend`] picks one (environment `BALLAST_ACCEL`).
+//! Embree 3 and becomes the default; with the feature `gpu`, `BALLAST_ACCEL=gpu` renders the
+//! radiance on a GPU (`crate::gpu`); [`Backend`] picks one (environment `BALLAST_ACCEL`).
 //! Both trace the fines height field with the same DDA, first.
 //!
 //! The backends intersect triangles with different arithmetic, so images differ between them in
@@ -30,6 +31,10 @@ pub enum Backend {
     Obvhs,
     /// `embree::EmbreeAccel` (only in builds with the cargo feature `embree`).
     Embree,
+    /// Radiance on a GPU through wgpu (`crate::gpu`, only in builds with the cargo feature
+    /// `gpu`); the exact passes on [`TwoLevelBvh`]. Never the default: the CPU renderer is the
+    /// reference.
+    Gpu,
 }
 
 impl Backend {
@@ -45,8 +50,8 @@ impl Backend {
         }
     }
 
-    /// `BALLAST_ACCEL` (`obvhs` or `embree`) if set, else [`Backend::default_for_build`].
-    /// An unknown name, or `embree` in a build without the feature, is an error naming it.
+    /// `BALLAST_ACCEL` (`obvhs`, `embree` or `gpu`) if set, else [`Backend::default_for_build`].
+    /// An unknown name, or `embree` / `gpu` in a build without the feature, is an error naming it.
     pub fn from_env() -> Result<Backend> {
         match std::env::var(Self::ENV) {
             Ok(v) => Backend::parse(&v),
@@ -55,14 +60,16 @@ impl Backend {
         }
     }
 
-    /// A backend by name (`obvhs` or `embree`), checked against this build.
+    /// A backend by name (`obvhs`, `embree` or `gpu`), checked against this build.
     pub fn parse(name: &str) -> Result<Backend> {
         match name.trim() {
             "obvhs" => Ok(Backend::Obvhs),
             "embree" if cfg!(feature = "embree") => Ok(Backend::Embree),
             "embree" => Err(Self::no_embree()),
+            "gpu" if cfg!(feature = "gpu") => Ok(Backend::Gpu),
+            "gpu" => Err(Self::no_gpu()),
             other => Err(RenderError::InvalidSetting(format!(
-                "{}={other:?}: unknown ray-tracing backend (expected \"obvhs\" or \"embree\")",
+                "{}={other:?}: unknown ray-tracing backend (expected \"obvhs\", \"embree\" or \"gpu\")",
                 Self::ENV
             ))),
         }
@@ -77,11 +84,21 @@ impl Backend {
         ))
     }
 
+    /// The error for asking a build without the `gpu` feature for the GPU.
+    pub(crate) fn no_gpu() -> RenderError {
+        RenderError::InvalidSetting(format!(
+            "{}=gpu: this build has no GPU backend (build with `--features gpu`; it needs a \
+             Vulkan, Metal or DX12 driver at run time, e.g. Debian's mesa-vulkan-drivers)",
+            Self::ENV
+        ))
+    }
+
     /// The backend's name, as [`Backend::parse`] reads it.
     pub fn name(self) -> &'static str {
         match self {
             Backend::Obvhs => "obvhs",
             Backend::Embree => "embree",
+            Backend::Gpu => "gpu",
         }
     }
 }
@@ -149,5 +166,13 @@ mod tests {
             assert!(e.contains("--features embree"), "{e}");
             assert_eq!(Backend::default_for_build(), Backend::Obvhs);
         }
+        let gpu = Backend::parse("gpu");
+        if cfg!(feature = "gpu") {
+            assert_eq!(gpu.unwrap(), Backend::Gpu);
+        } else {
+            let e = gpu.unwrap_err().to_string();
+            assert!(e.contains("--features gpu"), "{e}");
+        }
+        assert_ne!(Backend::default_for_build(), Backend::Gpu);
     }
 }

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 
 use super::height_field::HeightFieldAccel;
 use super::{Accel, Hit, Ray};
+use crate::geometry::{SceneGeometry, TopLevelRecords};
 
 /// One placed shape, compact: `world = translation + scale * rotation(local)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,7 +150,7 @@ impl TwoLevelBvh {
             build_cwbvh(&boxes, params, &mut Duration::default())
         };
         drop(boxes);
-        let mut instances: Vec<InstanceRecord> = if instances.is_empty() {
+        let instances: Vec<InstanceRecord> = if instances.is_empty() {
             instances
         } else {
             tlas.primitive_indices
@@ -157,18 +158,21 @@ impl TwoLevelBvh {
                 .map(|&i| instances[i as usize])
                 .collect()
         };
-        let tlas_count = instances.len();
-        let height_field = height_field.map(|(hf, rec)| {
-            instances.push(rec);
-            hf
-        });
+        let top_count = instances.len();
+        let top = TopLevelRecords::new(instances, top_count, height_field);
         TwoLevelBvh {
             blas,
             tlas,
-            instances,
-            height_field,
-            tlas_count,
+            instances: top.records,
+            height_field: top.height_field,
+            tlas_count: top.top_count,
         }
+    }
+
+    /// [`TwoLevelBvh::build`] over a lowered scene: all its records in one TLAS.
+    pub fn from_geometry(geometry: SceneGeometry) -> Self {
+        let records = geometry.all_records();
+        TwoLevelBvh::build(&geometry.shapes, records, geometry.height_field)
     }
 
     /// Number of instance records.

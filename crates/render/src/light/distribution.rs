@@ -44,6 +44,16 @@ impl Distribution1D {
         self.integral
     }
 
+    /// The segment values (non-negative), for upload to a GPU.
+    pub fn func(&self) -> &[f32] {
+        &self.func
+    }
+
+    /// The cumulative distribution, `len() + 1` values from 0 to 1, for upload to a GPU.
+    pub fn cdf(&self) -> &[f32] {
+        &self.cdf
+    }
+
     /// Samples x in [0, 1): returns (x, density at x, segment index).
     pub fn sample(&self, u: f32) -> (f32, f32, usize) {
         // Last index with cdf[i] <= u.
@@ -89,6 +99,16 @@ impl Distribution2D {
     /// Integral of the function over the unit square.
     pub fn integral(&self) -> f32 {
         self.marginal.integral()
+    }
+
+    /// The conditional distribution of u in each row v.
+    pub fn rows(&self) -> &[Distribution1D] {
+        &self.rows
+    }
+
+    /// The marginal distribution of v.
+    pub fn marginal(&self) -> &Distribution1D {
+        &self.marginal
     }
 
     /// Samples (u, v) with its density.

@@ -24,6 +24,33 @@ pub struct EnvMap {
     rotation: f32,
 }
 
+/// An [`EnvMap`] as plain arrays, for upload to a GPU: the texels and the importance-sampling
+/// tables of its [`Distribution2D`], so a device samples and evaluates it exactly as
+/// [`EnvMap::sample`], [`EnvMap::eval`] and [`EnvMap::pdf`] do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlatEnvMap {
+    /// Texels per row.
+    pub width: u32,
+    /// Rows (row 0 = zenith).
+    pub height: u32,
+    /// Rotation about +z, radians.
+    pub rotation: f32,
+    /// Linear radiance, row-major.
+    pub texels: Vec<[f32; 3]>,
+    /// Whether the map has radiance to sample (else the tables are empty).
+    pub sampled: bool,
+    /// Each row's conditional segment values, row-major (`width * height`).
+    pub row_func: Vec<f32>,
+    /// Each row's conditional CDF, row-major (`(width + 1) * height`).
+    pub row_cdf: Vec<f32>,
+    /// Each row's integral (`height`).
+    pub row_integral: Vec<f32>,
+    /// The marginal's CDF over rows (`height + 1`).
+    pub marginal_cdf: Vec<f32>,
+    /// The marginal's integral (the 2-D function's integral).
+    pub integral: f32,
+}
+
 /// Rec. 709 luminance of linear RGB.
 #[inline]
 pub fn luminance(c: Vec3) -> f32 {
@@ -138,6 +165,33 @@ impl EnvMap {
         let iu = ((u * self.width as f32) as usize).min(self.width - 1);
         let iv = ((v * self.height as f32) as usize).min(self.height - 1);
         self.texels[iv * self.width + iu]
+    }
+
+    /// The map as plain arrays ([`FlatEnvMap`]).
+    pub fn flatten(&self) -> FlatEnvMap {
+        let texels = self.texels.iter().map(|t| t.to_array()).collect();
+        let mut flat = FlatEnvMap {
+            width: self.width as u32,
+            height: self.height as u32,
+            rotation: self.rotation,
+            texels,
+            sampled: self.dist.is_some(),
+            row_func: Vec::new(),
+            row_cdf: Vec::new(),
+            row_integral: Vec::new(),
+            marginal_cdf: Vec::new(),
+            integral: 0.0,
+        };
+        if let Some(d) = &self.dist {
+            for r in d.rows() {
+                flat.row_func.extend_from_slice(r.func());
+                flat.row_cdf.extend_from_slice(r.cdf());
+                flat.row_integral.push(r.integral());
+            }
+            flat.marginal_cdf = d.marginal().cdf().to_vec();
+            flat.integral = d.integral();
+        }
+        flat
     }
 
     /// Whether the map has any radiance to sample.

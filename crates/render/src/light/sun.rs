@@ -39,6 +39,11 @@ impl Sun {
         }
     }
 
+    /// 1 - cos(angular radius) (for upload to a GPU, which samples the disc as [`Self::sample`]).
+    pub fn one_minus_cos(&self) -> f32 {
+        self.one_minus_cos
+    }
+
     /// Solid angle of the disc, sr.
     pub fn solid_angle(&self) -> f32 {
         2.0 * PI * self.one_minus_cos

@@ -16,7 +16,7 @@ use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
 pub use procedural::RockLook;
-use texture_file::ImageTexture;
+pub use texture_file::ImageTexture;
 
 use crate::Result;
 
@@ -269,6 +269,54 @@ pub struct PreparedMaterial {
     inv_gap_band: f32,
 }
 
+/// One look of a [`FlatMaterial`].
+#[derive(Debug, Clone)]
+pub enum FlatLook {
+    /// A constant linear albedo.
+    Constant([f32; 3]),
+    /// A procedural look, by its index in [`RockLook`]'s declaration order.
+    Procedural(u32),
+    /// An image texture (shared between the materials that use the same file) and its tile
+    /// size, metres.
+    Image(Arc<ImageTexture>, f32),
+}
+
+/// A material as the plain numbers [`PreparedMaterial::shade`] works from, for upload to a
+/// GPU that shades it the same way.
+#[derive(Debug, Clone)]
+pub struct FlatMaterial {
+    /// The coarse look.
+    pub coarse: FlatLook,
+    /// The fines look.
+    pub fine: FlatLook,
+    /// Texture-mixing r.
+    pub mix_r: f32,
+    /// Oren–Nayar σ.
+    pub roughness: f32,
+    /// Bump strength.
+    pub bump: f32,
+    /// 1 / feature size.
+    pub inv_feature: f32,
+    /// Coarse tint.
+    pub tint: [f32; 3],
+    /// Tint of the fines coating (the tint to the power 0.75).
+    pub coat_tint: [f32; 3],
+    /// Dust share.
+    pub dust: f32,
+    /// Wetness.
+    pub wet: f32,
+    /// Fracture relief slope.
+    pub relief: f32,
+    /// 1 / relief feature size.
+    pub inv_relief: f32,
+    /// Lodged-fines share.
+    pub gap_fill: f32,
+    /// Lodged-fines level, metres.
+    pub fines_level: f32,
+    /// 1 / gap band.
+    pub inv_gap_band: f32,
+}
+
 /// What shading a point yields: albedo and the bumped shading normal (object frame).
 #[derive(Debug, Clone, Copy)]
 pub struct ShadePoint {
@@ -307,6 +355,32 @@ impl PreparedMaterial {
                 })
             })
             .collect()
+    }
+
+    /// The material as plain numbers ([`FlatMaterial`]).
+    pub fn flatten(&self) -> FlatMaterial {
+        let look = |l: &PreparedLook| match l {
+            PreparedLook::Constant(c) => FlatLook::Constant(c.to_array()),
+            PreparedLook::Procedural(r) => FlatLook::Procedural(*r as u32),
+            PreparedLook::Image(t, tile) => FlatLook::Image(t.clone(), *tile),
+        };
+        FlatMaterial {
+            coarse: look(&self.coarse),
+            fine: look(&self.fine),
+            mix_r: self.mix_r,
+            roughness: self.roughness,
+            bump: self.bump,
+            inv_feature: self.inv_feature,
+            tint: self.tint.to_array(),
+            coat_tint: self.coat_tint.to_array(),
+            dust: self.dust,
+            wet: self.wet,
+            relief: self.relief,
+            inv_relief: self.inv_relief,
+            gap_fill: self.gap_fill,
+            fines_level: self.fines_level,
+            inv_gap_band: self.inv_gap_band,
+        }
     }
 
     /// Shades point `p` (metres, object frame) at world height `z` with geometric normal `n`

@@ -52,6 +52,11 @@ impl ImageTexture {
         })
     }
 
+    /// Width, height and the linear texels (row-major), for upload to a GPU.
+    pub fn parts(&self) -> (usize, usize, &[Vec3]) {
+        (self.width, self.height, &self.texels)
+    }
+
     /// Bilinear lookup with wrap-around; (s, t) in texture repeats.
     #[inline]
     pub fn lookup(&self, s: f32, t: f32) -> Vec3 {
