@@ -1,0 +1,260 @@
+//! The GPU backend (feature `gpu`) against analytic answers and against the CPU renderer.
+//!
+//!     cargo test -p ballast-render --features gpu --test gpu -- --nocapture
+//!
+//! Without an adapter (no Vulkan driver) each test prints a notice and passes, unless the
+//! environment variable `CI` is set: CI installs lavapipe, so there a missing adapter fails.
+//! Images are small because lavapipe runs the kernel on the CPU.
+
+use ballast_render::accel::Backend;
+use ballast_render::camera::Camera;
+use ballast_render::integrator::PathSettings;
+use ballast_render::light::LightingSpec;
+use ballast_render::material::{Look, Material};
+use ballast_render::quality::rel_mse;
+use ballast_render::test_scene::{rock_scene, scatter_grains};
+use ballast_render::{Container, PreparedScene, RenderError, RenderScene, RenderSettings};
+
+/// The scene prepared on the GPU, or `None` (with a notice) when this machine has no adapter
+/// and `CI` is unset.
+fn on_gpu(scene: &RenderScene) -> Option<PreparedScene> {
+    match PreparedScene::build_with(scene, Backend::Gpu) {
+        Ok(p) => {
+            assert_eq!(p.backend(), Backend::Gpu);
+            Some(p)
+        }
+        Err(RenderError::Gpu(msg)) if msg.contains("no GPU adapter") => {
+            if std::env::var_os("CI").is_some() {
+                panic!("CI is set but the GPU backend has no adapter: {msg}");
+            }
+            eprintln!("skipped: {msg}");
+            None
+        }
+        Err(e) => panic!("GPU backend: {e}"),
+    }
+}
+
+fn settings(spp: u32, seed: u64) -> RenderSettings {
+    RenderSettings {
+        spp,
+        seed,
+        path: PathSettings::default(),
+        threads: 2,
+        adaptive: None,
+    }
+}
+
+#[test]
+fn white_furnace_white_objects_under_uniform_white_sky_render_white() {
+    let mut scene = rock_scene(12, 0.3, false, 5);
+    scene.materials = vec![Material::constant([1.0, 1.0, 1.0], 0.0)];
+    for i in &mut scene.instances {
+        i.material = 0;
+    }
+    scene.floor_material = 0;
+    let Some(prepared) = on_gpu(&scene) else {
+        return;
+    };
+    let cam = Camera::top_down_pinhole(&scene.container, 20, 20, 40.0);
+    let mut st = settings(64, 11);
+    st.path = PathSettings {
+        max_depth: 200,
+        rr_depth: 4,
+    };
+    let out = ballast_render::render(
+        &prepared,
+        &cam,
+        &[LightingSpec::Uniform { radiance: [1.0; 3] }],
+        &st,
+    )
+    .unwrap();
+    let film = &out.images[0].1;
+    let mean = film.mean();
+    assert!(
+        (mean - glam::Vec3::ONE).abs().max_element() < 0.01,
+        "mean radiance {mean}, expected 1"
+    );
+    // Rocks are in view (the test means something): some pixels see them.
+    assert!(out.passes.instance.iter().filter(|&&i| i > 0).count() > 20);
+    let far = film
+        .pixels
+        .iter()
+        .filter(|p| (**p - glam::Vec3::ONE).abs().max_element() > 0.1)
+        .count();
+    assert!(
+        far <= film.pixels.len() / 50,
+        "{far} of {} pixels off by > 10%",
+        film.pixels.len()
+    );
+}
+
+#[test]
+fn sunlit_diffuse_plane_matches_analytic_radiance() {
+    let scene = RenderScene {
+        container: Container {
+            size: [0.4, 0.4],
+            wall_height: 2.0,
+        },
+        shapes: vec![],
+        instances: vec![],
+        fines: None,
+        grains: vec![],
+        materials: vec![Material::constant([0.5; 3], 0.0)],
+        floor_material: 0,
+    };
+    let Some(prepared) = on_gpu(&scene) else {
+        return;
+    };
+    let cam = Camera::top_down_pinhole(&scene.container, 12, 12, 40.0);
+    for elevation in [25.0f32, 60.0] {
+        let sun = LightingSpec::SunOnly {
+            elevation_deg: elevation,
+            azimuth_deg: 30.0,
+            irradiance: 2.0,
+        };
+        // 64 samples: the kernel's samples are independent, not stratified as the CPU's are, and
+        // the disc's cosine varies by +-1% at 25 degrees.
+        let out = ballast_render::render(&prepared, &cam, &[sun], &settings(64, 11)).unwrap();
+        let expected = 0.5 / std::f32::consts::PI * 2.0 * elevation.to_radians().sin();
+        for p in &out.images[0].1.pixels {
+            assert!(
+                (p.x / expected - 1.0).abs() < 0.005,
+                "elevation {elevation}: {} vs {expected}",
+                p.x
+            );
+        }
+    }
+}
+
+/// Rocks with procedural looks and texture mixing on the bumped fines height field, with
+/// grains: every kind of instance and shading the renderer draws but image textures.
+fn mixed_scene() -> RenderScene {
+    let mut s = rock_scene(60, 0.3, true, 8);
+    scatter_grains(&mut s, 2000, 8);
+    s
+}
+
+/// An equirectangular HDR environment with a bright patch, written as EXR under `dir`.
+fn hdr_map(dir: &std::path::Path) -> std::path::PathBuf {
+    let (w, h) = (64u32, 32u32);
+    let img = image::Rgb32FImage::from_fn(w, h, |x, y| {
+        let bright = (20..26).contains(&x) && (8..12).contains(&y);
+        let sky = 0.3 + 0.5 * (1.0 - y as f32 / h as f32);
+        if bright {
+            image::Rgb([40.0, 36.0, 30.0])
+        } else {
+            image::Rgb([sky * 0.6, sky * 0.75, sky])
+        }
+    });
+    let path = dir.join("env.exr");
+    img.save(&path).unwrap();
+    path
+}
+
+#[test]
+fn gpu_and_cpu_agree_within_their_own_noise_under_every_lighting() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut scene = mixed_scene();
+    // One rock look from an image file, triplanar, so user textures are compared too.
+    let png = tmp.path().join("stripes.png");
+    image::RgbImage::from_fn(16, 16, |x, y| {
+        let v = if (x / 4 + y / 8) % 2 == 0 { 200 } else { 60 };
+        image::Rgb([v, (v as f32 * 0.8) as u8, 90])
+    })
+    .save(&png)
+    .unwrap();
+    scene.materials[0].coarse = Look::Image {
+        path: png,
+        tile_m: 0.03,
+    };
+    let Some(gpu) = on_gpu(&scene) else {
+        return;
+    };
+    let cpu = PreparedScene::build_with(&scene, Backend::Obvhs).unwrap();
+    let lightings = [
+        LightingSpec::default_sun(),
+        LightingSpec::Overcast,
+        LightingSpec::Shade { turbidity: 3.0 },
+        LightingSpec::Hdr {
+            path: hdr_map(tmp.path()),
+            rotation_deg: 30.0,
+            intensity: 1.0,
+        },
+    ];
+    let cam = Camera::top_down_pinhole(&scene.container, 40, 40, 40.0);
+    let spp = 32;
+    let render = |p: &PreparedScene, seed: u64| {
+        ballast_render::render(p, &cam, &lightings, &settings(spp, seed)).unwrap()
+    };
+    let (g1, g2) = (render(&gpu, 1), render(&gpu, 2));
+    let (c1, c2) = (render(&cpu, 1), render(&cpu, 2));
+    // The exact passes come from the CPU BVH in both.
+    assert_eq!(g1.passes, c1.passes);
+    assert!(g1.passes.instance.iter().filter(|&&i| i > 0).count() > 100);
+    for k in 0..lightings.len() {
+        let name = &g1.images[k].0;
+        // Each renderer's noise: the relMSE between two of its renders with independent seeds,
+        // twice one render's own error. Unbiased renderers give relMSE(gpu, cpu) about half of
+        // the sum; a bias of the size of the noise doubles it.
+        let noise_g = rel_mse(&g1.images[k].1, &g2.images[k].1).unwrap();
+        let noise_c = rel_mse(&c1.images[k].1, &c2.images[k].1).unwrap();
+        let between = rel_mse(&g1.images[k].1, &c1.images[k].1).unwrap();
+        eprintln!("{name}: relMSE gpu-cpu {between:.5}, noise gpu {noise_g:.5}, cpu {noise_c:.5}");
+        assert!(
+            between < noise_g + noise_c,
+            "{name}: relMSE between GPU and CPU {between} >= noise {noise_g} + {noise_c}"
+        );
+        // And the means agree closely (a global bias hides in relMSE's noise otherwise).
+        let (mg, mc) = (g1.images[k].1.mean(), c1.images[k].1.mean());
+        assert!(
+            ((mg - mc).abs() / mc.max(glam::Vec3::splat(1e-6))).max_element() < 0.03,
+            "{name}: mean {mg} on the GPU vs {mc} on the CPU"
+        );
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_bytes_on_the_gpu() {
+    let scene = mixed_scene();
+    let (Some(a), Some(b)) = (on_gpu(&scene), on_gpu(&scene)) else {
+        return;
+    };
+    let cam = Camera::top_down_pinhole(&scene.container, 24, 20, 40.0);
+    let l = [LightingSpec::default_sun(), LightingSpec::Overcast];
+    let r1 = ballast_render::render(&a, &cam, &l, &settings(4, 7)).unwrap();
+    let r2 = ballast_render::render(&b, &cam, &l, &settings(4, 7)).unwrap();
+    let r3 = ballast_render::render(&a, &cam, &l, &settings(4, 8)).unwrap();
+    for k in 0..l.len() {
+        assert_eq!(r1.images[k].1.bits(), r2.images[k].1.bits());
+        assert_ne!(
+            r1.images[k].1.bits(),
+            r3.images[k].1.bits(),
+            "the seed matters"
+        );
+    }
+    assert_eq!(r1.stats.rays, r2.stats.rays);
+    let d = a.device().expect("a GPU render names its adapter");
+    assert!(!d.adapter.is_empty(), "{d:?}");
+}
+
+#[test]
+fn adaptive_sampling_is_refused_with_a_way_back_to_the_cpu() {
+    let scene = mixed_scene();
+    let Some(p) = on_gpu(&scene) else {
+        return;
+    };
+    let cam = Camera::top_down_pinhole(&scene.container, 8, 8, 40.0);
+    let mut st = settings(8, 1);
+    st.adaptive = Some(ballast_render::Adaptive {
+        threshold: 0.1,
+        min_spp: 4,
+    });
+    let e = ballast_render::render(&p, &cam, &[LightingSpec::Overcast], &st)
+        .err()
+        .expect("adaptive sampling refused")
+        .to_string();
+    assert!(
+        e.contains("adaptive") && e.contains("BALLAST_ACCEL=obvhs"),
+        "{e}"
+    );
+}
