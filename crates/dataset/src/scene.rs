@@ -587,7 +587,7 @@ pub fn generate_scene(
             })
         })
         .collect();
-    let doc = json!({
+    let mut doc = json!({
         "summary": summary,
         "recipe": recipe,
         "pile": {
@@ -620,6 +620,10 @@ pub fn generate_scene(
             "render_stats": out.stats,
         },
     });
+    if let Some(device) = prepared.device() {
+        // A GPU's bytes are reproducible only on the same adapter and driver: record them.
+        doc["render"]["device"] = json!(device);
+    }
     write_json(&dir.join("scene.json"), &doc)?;
     Ok(summary)
 }

@@ -1,0 +1,91 @@
+//! The GPU backend (feature `gpu`) on a real `generate` scene: a settled fi23 pile planned
+//! exactly as `generate` plans it (pile, grains, fines field, appearance recipe, lightings),
+//! rendered at 200 x 200 on the GPU and on the CPU; the images must agree within their own
+//! noise for every lighting.
+//!
+//!     cargo test -p ballast-dataset --features gpu --test gpu -- --ignored --nocapture
+//!
+//! Ignored by default: on lavapipe with 2 cores a GPU render of this scene took 191 s (the CPU
+//! renderer 12.6 s), too long for CI's budget; on a real GPU it is quick. Measured (2026-12-17,
+//! load average ~11): relMSE GPU-CPU 0.069 / 0.065 / 0.083 against noise sums 0.144 / 0.139 /
+//! 0.176 for sun / overcast / shade.
+//!
+//! Without an adapter the test prints a notice and passes, unless `CI` is set (CI installs
+//! lavapipe), where it fails.
+
+use ballast_dataset::config::Config;
+use ballast_dataset::scene::plan_scene;
+use ballast_render::accel::Backend;
+use ballast_render::quality::rel_mse;
+use ballast_render::render::render_setups;
+use ballast_render::{PreparedScene, RenderError, RenderSettings};
+use ballast_shapes::Library;
+
+#[test]
+#[ignore = "about 7 minutes on lavapipe with 2 busy cores (3.2 min per GPU render); run with --ignored"]
+fn settled_fi23_scene_renders_alike_on_gpu_and_cpu_under_every_lighting() {
+    let text = "seed = 23\ngradations = [\"fi23\"]\n[pile]\nlayout = \"dense\"\n\
+                [render]\nresolution = 200\nspp = 16\n\
+                lightings = [\"sun\", \"overcast\", \"shade\"]\n";
+    let config = Config::parse(text, "gpu.toml").unwrap();
+    let g = config.gradations[0]
+        .resolve(std::path::Path::new("."))
+        .unwrap();
+    let lib = Library::builtin();
+    let id = &config.scene_ids()[0];
+    let plan = plan_scene(&config, &lib, &g, 0, id).unwrap();
+    let gpu = match PreparedScene::build_with(&plan.render, Backend::Gpu) {
+        Ok(p) => p,
+        Err(RenderError::Gpu(msg)) if msg.contains("no GPU adapter") => {
+            if std::env::var_os("CI").is_some() {
+                panic!("CI is set but the GPU backend has no adapter: {msg}");
+            }
+            eprintln!("skipped: {msg}");
+            return;
+        }
+        Err(e) => panic!("GPU backend: {e}"),
+    };
+    let cpu = PreparedScene::build_with(&plan.render, Backend::Obvhs).unwrap();
+    let settings = |seed: u64| RenderSettings {
+        seed,
+        adaptive: None,
+        ..plan.settings.clone()
+    };
+    let render = |p: &PreparedScene, seed: u64| {
+        render_setups(p, &plan.top, &plan.setups, &settings(seed)).unwrap()
+    };
+    let (g1, g2) = (render(&gpu, 1), render(&gpu, 2));
+    let (c1, c2) = (render(&cpu, 1), render(&cpu, 2));
+    eprintln!(
+        "fi23 {} particles, {} grains, {} x {}, {} spp; GPU {:.1} s, CPU {:.1} s per render",
+        plan.render.instances.len(),
+        plan.render.grains.len(),
+        plan.top.width,
+        plan.top.height,
+        plan.settings.spp,
+        g1.stats.seconds,
+        c1.stats.seconds
+    );
+    assert_eq!(g1.passes, c1.passes, "passes come from the CPU BVH on both");
+    for k in 0..plan.setups.len() {
+        let name = &g1.images[k].0;
+        // A renderer's noise: relMSE between two of its renders with independent seeds (twice
+        // one render's own). Unbiased renderers give relMSE(gpu, cpu) about half the sum.
+        let noise_g = rel_mse(&g1.images[k].1, &g2.images[k].1).unwrap();
+        let noise_c = rel_mse(&c1.images[k].1, &c2.images[k].1).unwrap();
+        let between = rel_mse(&g1.images[k].1, &c1.images[k].1).unwrap();
+        eprintln!("{name}: relMSE gpu-cpu {between:.5}, noise gpu {noise_g:.5}, cpu {noise_c:.5}");
+        assert!(
+            between < noise_g + noise_c,
+            "{name}: relMSE between GPU and CPU {between} >= noise {noise_g} + {noise_c}"
+        );
+        let (mg, mc) = (g1.images[k].1.mean(), c1.images[k].1.mean());
+        let off = (0..3)
+            .map(|c| (mg[c] - mc[c]).abs() / mc[c].max(1e-6))
+            .fold(0.0f32, f32::max);
+        assert!(
+            off < 0.03,
+            "{name}: mean {mg} on the GPU vs {mc} on the CPU"
+        );
+    }
+}
