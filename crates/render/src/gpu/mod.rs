@@ -81,10 +81,14 @@ pub struct GpuRenderer {
     tlas_count: u32,
     /// Samples one invocation may take in one dispatch (see [`open_device`]).
     max_samples_per_dispatch: u32,
-    /// (origin, cell, nx, ny, zmin, zmax, material) of the fines surface.
-    height_field: Option<([f32; 2], f32, u32, u32, f32, f32, u32)>,
+    /// The fines surface's grid and material.
+    height_field: Option<HeightFieldParams>,
     info: DeviceInfo,
 }
+
+/// (origin, cell, nx, ny, zmin, zmax, material) of the fines surface, as the kernel's
+/// parameters read them.
+type HeightFieldParams = ([f32; 2], f32, u32, u32, f32, f32, u32);
 
 /// Words of a buffer being filled (WGSL sees u32, f32 and vectors of them).
 #[derive(Default)]
