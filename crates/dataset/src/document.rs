@@ -197,8 +197,10 @@ pub struct ParticleRecord {
     pub rotation: [f64; 4],
     /// Uniform scale applied to the library shape.
     pub scale: f64,
-    /// Morphology of the scaled shape (m, m^2, m^3).
-    pub morphology: Morphology,
+    /// Morphology of the scaled shape (m, m^2, m^3); always written, optional to read (the
+    /// renderer does not need it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub morphology: Option<Morphology>,
 }
 
 impl ParticleRecord {
@@ -213,7 +215,7 @@ impl ParticleRecord {
                 lib.shapes.len()
             )
         })?;
-        let (shape_name, morphology) = (s.name.clone(), s.morphology.scaled(p.scale));
+        let (shape_name, morphology) = (s.name.clone(), Some(s.morphology.scaled(p.scale)));
         Ok(ParticleRecord {
             id: p.id,
             shape: p.shape,
@@ -321,6 +323,10 @@ pub struct RenderRecord {
     /// The ray-tracing backend (backends round differently, so a dataset's scenes must all
     /// come from one of them).
     pub accel: String,
+    /// The GPU adapter and driver of a GPU render (`BALLAST_ACCEL=gpu`): same seed, adapter
+    /// and driver give the same bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device: Option<ballast_render::render::DeviceInfo>,
 }
 
 /// Wall-clock figures, s, and ray counts (their seconds vary run to run).

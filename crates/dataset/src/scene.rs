@@ -594,6 +594,8 @@ pub fn generate_scene(
     });
     doc.render = Some(RenderRecord {
         accel: prepared.backend().name().to_string(),
+        // A GPU's bytes are reproducible only on the same adapter and driver: record them.
+        device: prepared.device(),
     });
     doc.timings = Timings {
         pile_s: Some(t_pile),
