@@ -99,7 +99,8 @@ fn demo_scene_renders_from_a_ring_of_oblique_views() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for k in 0..3 {
+    // Named as generate names its ring views: view1 .. view3.
+    for k in 1..=3 {
         assert!(out.join(format!("rgb_shade_view{k}.png")).exists());
         assert!(out.join(format!("camera_view{k}.json")).exists());
     }

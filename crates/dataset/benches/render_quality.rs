@@ -105,7 +105,7 @@ fn render_stack(
     let mut films: Vec<Film> = Vec::new();
     let mut samples = 0;
     for r in rects {
-        let out = render_window(prepared, &plan.top, &plan.setups, settings, *r).expect("render");
+        let out = render_window(prepared, plan.top(), &plan.setups, settings, *r).expect("render");
         samples += out.samples;
         if films.is_empty() {
             films = out.films;
@@ -221,7 +221,7 @@ fn particle_share(prepared: &PreparedScene, plan: &ScenePlan, rect: PixelRect, s
     let (mut on, mut all) = (0u64, 0u64);
     for y in (rect.y0..rect.y0 + rect.height).step_by(step as usize) {
         for x in (rect.x0..rect.x0 + rect.width).step_by(step as usize) {
-            let (ray, _) = plan.top.generate_ray(x as f64, y as f64);
+            let (ray, _) = plan.top().generate_ray(x as f64, y as f64);
             if let Some(hit) = prepared.accel().intersect(&ray) {
                 let (_, id) = ballast_render::integrator::hit_normal(prepared, &hit, ray.dir);
                 on += (id > 0) as u64;
@@ -270,7 +270,7 @@ fn main() {
         let lib = library_for(&config, &base).expect("library");
         let plan = plan_scene(&config, &lib, &g, index, &id).expect("scene");
         let prepared = PreparedScene::build(&plan.render).expect("render scene");
-        let rects = windows(plan.top.width, plan.top.height, side, nwin);
+        let rects = windows(plan.top().width, plan.top().height, side, nwin);
         let names: Vec<String> = plan.setups.iter().map(|l| l.name.clone()).collect();
         let share_windows: f64 = rects
             .iter()
@@ -280,15 +280,15 @@ fn main() {
         let full = PixelRect {
             x0: 0,
             y0: 0,
-            width: plan.top.width,
-            height: plan.top.height,
+            width: plan.top().width,
+            height: plan.top().height,
         };
         let share_image = particle_share(&prepared, &plan, full, 10);
         println!(
             "{name}:{index} = {id} ({:?} layout, {} x {} camera, {} particles, {} grains), lightings [{}]",
             config.pile.layout,
-            plan.top.width,
-            plan.top.height,
+            plan.top().width,
+            plan.top().height,
             plan.scene.pile.particles.len(),
             plan.render.grains.len(),
             names.join(",")

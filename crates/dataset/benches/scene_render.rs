@@ -70,10 +70,10 @@ fn main() {
         ..plan.settings.clone()
     };
     let c0 = cpu_seconds();
-    let out = render_setups(&prepared, &plan.top, &plan.setups, &settings).expect("render");
+    let out = render_setups(&prepared, plan.top(), &plan.setups, &settings).expect("render");
     let cpu = cpu_seconds() - c0;
     let s = &out.stats;
-    let (w, h) = (plan.top.width as f64, plan.top.height as f64);
+    let (w, h) = (plan.top().width as f64, plan.top().height as f64);
     let mp = w * h / 1e6;
     let nl = plan.setups.len() as f64;
     let per = cpu / (settings.spp as f64 * mp * nl);

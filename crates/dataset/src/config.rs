@@ -25,9 +25,16 @@
 //! [render]
 //! resolution = 512
 //! spp = 16                  # with noise_threshold: the most samples a pixel takes
-//! lightings = ["sun", "overcast"]
+//! lightings = ["sun", "overcast"]   # also "shade", "sun:EL:AZ", "uniform", "hdr:FILE"
+//! camera = "pinhole"        # or "orthographic" (line scan)
 //! noise_threshold = 0.1     # adaptive sampling (default: off, every pixel takes spp)
 //! min_spp = 16              # adaptive: samples before a pixel may stop
+//!
+//! [render.trajectory]       # optional camera path: more frames per lighting, see Trajectory
+//! frames = 8
+//! start_m = [0.0, -0.1]     # floor x, y (m); or direction_deg + length_m through the centre
+//! end_m = [0.0, 0.1]
+//! height_m = 0.7            # default: the top camera's height
 //!
 //! [annotate]
 //! min_pixels = 30
@@ -55,6 +62,8 @@
 use std::path::Path;
 
 use ballast_grading::GradationSpec;
+use ballast_render::camera::{CameraKind, Trajectory};
+use ballast_render::light::LightingName;
 use serde::{Deserialize, Serialize};
 
 /// Most scenes one dataset may plan. Every count below bounds what a config from a stranger
@@ -65,6 +74,8 @@ pub const MAX_SCENES: u64 = 1_000_000;
 pub const MAX_LIBRARY_SHAPES: usize = 100_000;
 /// Most coarse particles in one pile.
 pub const MAX_PILE_PARTICLES: usize = 1_000_000;
+/// Most lightings (images per view) of one scene.
+pub const MAX_LIGHTINGS: usize = 99;
 
 /// Why a config could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -252,12 +263,18 @@ pub struct RenderSection {
     /// Adaptive sampling: samples every pixel takes before it may stop (default 16).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub min_spp: Option<u32>,
-    /// Lighting conditions, one image each: `sun`, `overcast`, `shade`, `hdr:FILE`.
-    pub lightings: Vec<String>,
+    /// Lighting conditions, one image each: `sun`, `sun:EL:AZ`, `overcast`, `shade`,
+    /// `uniform`, `hdr:FILE` (parsed by [`LightingName`]; what a name leaves open is drawn
+    /// per scene by the recipe).
+    pub lightings: Vec<LightingName>,
     /// `pinhole` (default) or `orthographic` (line-scan).
-    pub camera: String,
+    pub camera: CameraKind,
     /// Folder of user textures (PNG / JPEG), optional.
     pub textures: Option<String>,
+    /// A camera path: `frames` more images per lighting, taken by the top camera moved along
+    /// a straight path (see [`Trajectory`]). Absent by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<Trajectory>,
 }
 
 impl Default for RenderSection {
@@ -267,9 +284,10 @@ impl Default for RenderSection {
             spp: 16,
             noise_threshold: None,
             min_spp: None,
-            lightings: vec!["sun".into(), "overcast".into()],
-            camera: "pinhole".into(),
+            lightings: vec![LightingName::Sun { at: None }, LightingName::Overcast],
+            camera: CameraKind::Pinhole,
             textures: None,
+            trajectory: None,
         }
     }
 }
@@ -498,22 +516,22 @@ impl Config {
         if r.lightings.is_empty() {
             return Err(bad("render.lightings", "[]", "name at least one lighting"));
         }
-        for l in &r.lightings {
-            let ok = matches!(l.as_str(), "sun" | "overcast" | "shade") || l.starts_with("hdr:");
-            if !ok {
-                return Err(bad(
-                    "render.lightings",
-                    format!("\"{l}\""),
-                    "expected sun, overcast, shade or hdr:FILE",
-                ));
-            }
-        }
-        if !matches!(r.camera.as_str(), "pinhole" | "orthographic") {
+        // COCO image ids hold 100 images per scene and view (crate::scene::image_id).
+        if r.lightings.len() > MAX_LIGHTINGS {
             return Err(bad(
-                "render.camera",
-                format!("\"{}\"", r.camera),
-                "expected pinhole or orthographic",
+                "render.lightings",
+                format!("{} lightings", r.lightings.len()),
+                &format!("at most {MAX_LIGHTINGS}"),
             ));
+        }
+        if let Some(t) = &r.trajectory {
+            t.validate().map_err(|e| {
+                bad(
+                    &format!("render.trajectory.{}", e.field),
+                    &e.value,
+                    &e.reason,
+                )
+            })?;
         }
         let a = &self.annotate;
         if !(0.0..=1.0).contains(&a.min_visible_fraction) {
@@ -672,6 +690,35 @@ mod tests {
                 .to_string();
             assert!(e.contains(key), "{line}: {e}");
         }
+    }
+
+    #[test]
+    fn camera_path_lightings_and_camera_kind_round_trip_through_the_written_config() {
+        let c = Config::parse(
+            "[render]\ncamera = \"orthographic\"\nlightings = [\"sun:40:100\", \"shade\", \"hdr:sky.exr\"]\n[render.trajectory]\nframes = 4\ndirection_deg = 0.0\nlength_m = 0.2\n",
+            "p.toml",
+        )
+        .unwrap();
+        assert_eq!(c.render.camera, CameraKind::Orthographic);
+        assert_eq!(c.render.trajectory.as_ref().map(|t| t.frames), Some(4));
+        assert_eq!(Config::parse(&c.to_toml(), "rt.toml").unwrap(), c);
+        // Configs without the new keys write what they wrote before.
+        let plain = Config::default().to_toml();
+        assert!(!plain.contains("trajectory"), "{plain}");
+        assert!(plain.contains("camera = \"pinhole\""), "{plain}");
+        assert!(
+            plain.contains("lightings = [\"sun\", \"overcast\"]"),
+            "{plain}"
+        );
+        let e = Config::parse("[render]\ncamera = \"fisheye\"\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("fisheye") && e.contains("line 2"), "{e}");
+        let many = vec!["\"overcast\""; MAX_LIGHTINGS + 1].join(", ");
+        let e = Config::parse(&format!("[render]\nlightings = [{many}]\n"), "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("render.lightings"), "{e}");
     }
 
     #[test]

@@ -19,6 +19,7 @@ pub mod run;
 pub mod saved;
 pub mod scene;
 pub mod shard;
+pub mod views;
 
 pub use generate::{generate, GenerateError, GenerateReport, GenerateRequest, Progress};
 pub use layout::{DatasetLayout, COMPLETE_MARKER};

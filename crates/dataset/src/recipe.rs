@@ -4,7 +4,7 @@
 
 use ballast_core::SeedKey;
 use ballast_grading::Gradation;
-use ballast_render::light::LightingSpec;
+use ballast_render::light::{LightingName, LightingSpec};
 use ballast_render::material::procedural::RockLook;
 use ballast_render::photo::Photo;
 use serde::{Deserialize, Serialize};
@@ -51,6 +51,35 @@ pub fn mix_r_for(fi_9_5: f64) -> f64 {
     (fi_9_5 / 40.0 * 0.15).clamp(0.0, 0.15)
 }
 
+/// The recipe's lighting for `name`: what the name leaves open is drawn from `rng` (a sun
+/// 35-70 degrees up anywhere around, turbidity 2-4.5, an HDR map's rotation). A named sun
+/// place still takes its draws, so the lightings after it keep their values.
+fn sample_lighting(name: &LightingName, rng: &mut ballast_core::rng::Rng) -> LightingSpec {
+    match name {
+        LightingName::Sun { at } => {
+            let elevation = rng.range(35.0, 70.0) as f32;
+            let azimuth = rng.range(0.0, 360.0) as f32;
+            let turbidity = rng.range(2.0, 4.5) as f32;
+            let (elevation_deg, azimuth_deg) = at.unwrap_or((elevation, azimuth));
+            LightingSpec::Sun {
+                elevation_deg,
+                azimuth_deg,
+                turbidity,
+            }
+        }
+        LightingName::Overcast => LightingSpec::Overcast,
+        LightingName::Shade => LightingSpec::Shade {
+            turbidity: rng.range(2.0, 4.5) as f32,
+        },
+        LightingName::Uniform => name.default_spec(),
+        LightingName::Hdr(path) => LightingSpec::Hdr {
+            path: path.clone(),
+            rotation_deg: rng.range(0.0, 360.0) as f32,
+            intensity: 1.0,
+        },
+    }
+}
+
 impl SceneRecipe {
     /// Samples the recipe of scene `index` (`id`) with target `gradation`.
     pub fn sample(
@@ -82,27 +111,8 @@ impl SceneRecipe {
             config.appearance.sample_scene(config.seed, index, fi)?;
         let mix_r = mix_r_for(fi);
         let mut lightings = Vec::new();
-        for l in &config.render.lightings {
-            let spec = match l.as_str() {
-                "sun" => LightingSpec::Sun {
-                    elevation_deg: rng.range(35.0, 70.0) as f32,
-                    azimuth_deg: rng.range(0.0, 360.0) as f32,
-                    turbidity: rng.range(2.0, 4.5) as f32,
-                },
-                "overcast" => LightingSpec::Overcast,
-                "shade" => LightingSpec::Shade {
-                    turbidity: rng.range(2.0, 4.5) as f32,
-                },
-                other => match other.strip_prefix("hdr:") {
-                    Some(path) => LightingSpec::Hdr {
-                        path: path.into(),
-                        rotation_deg: rng.range(0.0, 360.0) as f32,
-                        intensity: 1.0,
-                    },
-                    None => return Err(format!("unknown lighting '{other}'")),
-                },
-            };
-            lightings.push(spec);
+        for name in &config.render.lightings {
+            lightings.push(sample_lighting(name, &mut rng));
         }
         Ok(SceneRecipe {
             id: id.to_string(),

@@ -10,6 +10,8 @@
 use std::path::{Path, PathBuf};
 
 use ballast_pile::{Container, FinesSurface, Grains, Particle};
+use ballast_render::camera::{TopView, Trajectory};
+use ballast_render::job::Views;
 use ballast_render::RenderScene;
 use ballast_shapes::Library;
 use serde::Deserialize;
@@ -26,6 +28,10 @@ pub struct SavedScene {
     pub recipe: SceneRecipe,
     /// The renderer's input, as `generate` built it.
     pub render: RenderScene,
+    /// Its dataset's top view ([`crate::views::top_view`]).
+    pub top: TopView,
+    /// Its dataset's camera path, if the config has one.
+    pub trajectory: Option<Trajectory>,
 }
 
 /// The shape library a config names: the built-in one, a procedural one or a folder (relative
@@ -170,6 +176,8 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
         dir,
         recipe: file.recipe,
         render,
+        top: crate::views::top_view(&config),
+        trajectory: config.render.trajectory.clone(),
     })
 }
 
@@ -186,5 +194,30 @@ pub fn default_lightings_and_seed(
                 .unwrap_or_default(),
             0,
         ),
+    }
+}
+
+/// The views `render --camera CAMERA` traces: for a generated scene, `topdown` is its
+/// dataset's own top camera (a pinhole covering the container, the `paper` layout's 0.7 m
+/// camera, or orthographic) and `trajectory` its dataset's camera path, so a re-render
+/// reproduces the dataset's images; otherwise as [`Views::parse`].
+pub fn views_for(saved: Option<&SavedScene>, camera: &str) -> Result<Views, String> {
+    match (camera, saved) {
+        ("topdown", Some(s)) => Ok(Views::Top(s.top)),
+        ("trajectory", Some(s)) => match &s.trajectory {
+            Some(path) => Ok(Views::Trajectory {
+                top: s.top,
+                path: path.clone(),
+            }),
+            None => Err(format!(
+                "camera 'trajectory': the dataset of {} has no [render.trajectory]",
+                s.dir.display()
+            )),
+        },
+        ("trajectory", None) => Err(
+            "camera 'trajectory': only a generated scene whose config has a [render.trajectory] has a camera path"
+                .into(),
+        ),
+        (c, _) => Views::parse(c).map_err(|e| e.to_string()),
     }
 }

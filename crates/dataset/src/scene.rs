@@ -7,8 +7,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use ballast_annotate::masks::{
-    id_pixel_counts, instance_masks, unburied_fraction, visible_fraction, DropCounts, LabelRule,
-    MaskFilter,
+    id_pixel_counts, instance_masks, unburied_fraction, visible_fraction, DropCounts, InstanceMask,
+    LabelRule, MaskFilter,
 };
 use ballast_annotate::pointcloud::{fuse, write_ply, ViewPasses};
 use ballast_annotate::silhouette::silhouette;
@@ -17,11 +17,11 @@ use ballast_coco::{Annotation, Image, Segmentation};
 use ballast_grading::{Gradation, SIEVES};
 use ballast_mesh::TriMesh;
 use ballast_pile::{build_scene, Particle, SceneSpec};
-use ballast_render::camera::{Camera, Projection};
+use ballast_render::camera::{Camera, ViewRole};
 use ballast_render::light::LightSetup;
-use ballast_render::passes::render_passes;
+use ballast_render::passes::{render_passes, Passes};
 use ballast_render::render::render_setups;
-use ballast_render::{output, PreparedScene, RenderSettings};
+use ballast_render::{output, PreparedScene, RenderOutput, RenderSettings};
 use ballast_shapes::morphology::feret_box;
 use ballast_shapes::Library;
 use serde::{Deserialize, Serialize};
@@ -30,6 +30,7 @@ use serde_json::{json, Value};
 use crate::config::{Config, LayoutName};
 use crate::recipe::SceneRecipe;
 use crate::render_scene;
+use crate::views::{scene_views, SceneViews, View};
 
 /// What the manifest keeps of one scene (also stored in its `scene.json` as `summary`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,10 +63,16 @@ pub struct SceneSummary {
     /// Which rule kept or dropped the 2D masks.
     #[serde(default = "default_rule")]
     pub label_rule: LabelRule,
-    /// Images (one per lighting).
+    /// Top-view images (one per lighting).
     pub images: usize,
-    /// Annotated 2D instances over all images.
+    /// Annotated 2D instances over the top-view images.
     pub instances_2d: usize,
+    /// Camera-path frame images (frames x lightings; 0 without a path).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub frame_images: usize,
+    /// Annotated 2D instances over the frame images.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub frame_instances_2d: usize,
     /// Masks dropped per image, by reason.
     pub dropped: DropCounts,
     /// Points in the fused cloud (0 when not written).
@@ -92,33 +99,31 @@ pub struct CocoFragment {
     pub annotations: Vec<Annotation>,
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 fn default_rule() -> LabelRule {
     LabelRule::Silhouette
 }
 
-/// Height of the `paper` layout's camera over the floor centre, m (`--camera_height 0.7`).
-pub const PAPER_CAMERA_HEIGHT_M: f64 = 0.7;
-
-/// Half the field of view's tangent of the `paper` layout's camera: Blender's default lens,
-/// 50 mm on a 36 mm sensor (39.6 degrees), which the runner never changes.
-pub const PAPER_CAMERA_HALF_TAN: f64 = 18.0 / 50.0;
-
-/// The `paper` layout's camera: straight down from [`PAPER_CAMERA_HEIGHT_M`], `res` px square.
-pub fn paper_camera(res: u32) -> Camera {
-    let f = res as f64 / 2.0 / PAPER_CAMERA_HALF_TAN;
-    Camera::look_at(
-        Projection::Pinhole,
-        (res, res),
-        (f, f),
-        [0.0, 0.0, PAPER_CAMERA_HEIGHT_M],
-        [0.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-    )
-}
+pub use crate::views::{PAPER_CAMERA_HALF_TAN, PAPER_CAMERA_HEIGHT_M};
 
 /// Stable COCO image id of lighting `l` of scene `index`.
 pub fn image_id(index: u64, l: usize) -> u64 {
     index * 100 + l as u64 + 1
+}
+
+/// First COCO image id of camera-path frames: above every top-view id
+/// ([`image_id`] of the last of [`crate::config::MAX_SCENES`] scenes is at most 10^8).
+pub const FRAME_IMAGE_ID_BASE: u64 = 1_000_000_000;
+
+/// Stable COCO image id of lighting `l` of camera-path frame `frame` of scene `index`. With
+/// at most [`ballast_render::camera::MAX_FRAMES`] frames and
+/// [`crate::config::MAX_LIGHTINGS`] lightings the ids of two scenes never meet, and the
+/// annotation ids stay below 2^53 (exact in JavaScript and in JSON readers using doubles).
+pub fn frame_image_id(index: u64, frame: u32, l: usize) -> u64 {
+    FRAME_IMAGE_ID_BASE + index * 10_000 + frame as u64 * 100 + l as u64 + 1
 }
 
 /// Stable COCO annotation id: unique over the dataset, identical across runs and shards.
@@ -146,7 +151,7 @@ pub fn world_mesh(p: &Particle, lib: &Library) -> TriMesh {
 }
 
 /// Everything a scene's render needs, before any pixel is traced: the recipe, the settled pile,
-/// the renderer's scene, the top camera, the lightings (named as their images will be) and the
+/// the renderer's scene, every camera, the lightings (named as their images will be) and the
 /// render settings. [`generate_scene`] renders exactly this; benchmarks and `ballast-synth
 /// render` use it to trace the very scenes that `generate` makes.
 pub struct ScenePlan {
@@ -156,14 +161,22 @@ pub struct ScenePlan {
     pub scene: ballast_pile::Scene,
     /// The renderer's input built from the pile.
     pub render: ballast_render::RenderScene,
-    /// The top-down camera of the dataset images.
-    pub top: Camera,
+    /// Every camera of the scene: the top view of the dataset images, the oblique ring, the
+    /// camera-path frames and the heightmap's.
+    pub views: SceneViews,
     /// One light setup per image, with unique names (rgb_<name>.png).
     pub setups: Vec<LightSetup>,
-    /// Samples per pixel and the scene's render seed.
+    /// Samples per pixel and the top view's render seed.
     pub settings: RenderSettings,
     /// Wall seconds spent on the pile stage.
     pub pile_seconds: f64,
+}
+
+impl ScenePlan {
+    /// The top-down camera of the dataset images.
+    pub fn top(&self) -> &Camera {
+        &self.views.top.camera
+    }
 }
 
 /// Samples the recipe, builds and settles the pile and prepares the render of scene `index`.
@@ -226,18 +239,11 @@ pub fn plan_scene(
     let pile_seconds = t0.elapsed().as_secs_f64();
     let label_small = config.pile.layout == LayoutName::Paper;
     let rs = render_scene::build(&scene.pile, lib, &recipe, label_small);
-    let res = config.render.resolution;
-    let top = match (config.render.camera.as_str(), config.pile.layout) {
-        ("orthographic", _) => {
-            Camera::top_down_orthographic(&rs.container, res, res, rs.container.wall_height as f64)
-        }
-        (_, LayoutName::Paper) => paper_camera(res),
-        _ => Camera::top_down_pinhole(&rs.container, res, res, 40.0),
-    };
+    let views = scene_views(config, &rs.container);
     let setups = LightSetup::build_all(&recipe.lightings).map_err(|e| format!("lighting: {e}"))?;
     let settings = RenderSettings {
         spp: config.render.spp,
-        seed: ballast_render::job::view_seed(recipe.render_seed, 0),
+        seed: views.top.seed(recipe.render_seed),
         adaptive: config
             .render
             .noise_threshold
@@ -251,11 +257,199 @@ pub fn plan_scene(
         recipe,
         scene,
         render: rs,
-        top,
+        views,
         setups,
         settings,
         pile_seconds,
     })
+}
+
+/// Renders `view` under every lighting with its own sampler stream and writes its images,
+/// passes and camera with the view's file suffix.
+#[allow(clippy::too_many_arguments)]
+fn render_view(
+    prepared: &PreparedScene,
+    view: &View,
+    setups: &[LightSetup],
+    settings: &RenderSettings,
+    recipe: &SceneRecipe,
+    config: &Config,
+    dir: &Path,
+) -> Result<RenderOutput, String> {
+    let out = render_setups(
+        prepared,
+        &view.camera,
+        setups,
+        &RenderSettings {
+            seed: view.seed(recipe.render_seed),
+            ..settings.clone()
+        },
+    )
+    .map_err(|e| format!("render: {e}"))?;
+    let photos = crate::photo::photos_of(recipe, out.images.len());
+    let suffix = view.role.suffix();
+    output::write_all_photo(
+        &out,
+        &view.camera,
+        dir,
+        &suffix,
+        config.outputs.rgb_exr,
+        &photos,
+    )
+    .map_err(|e| e.to_string())?;
+    if !config.outputs.normal_exr {
+        let _ = std::fs::remove_file(dir.join(format!("normal{suffix}.exr")));
+    }
+    Ok(out)
+}
+
+/// Which particles carry labels in a scene and how each view's masks are judged.
+struct Labelling<'a> {
+    rule: LabelRule,
+    /// The labelled particles by id.
+    by_id: BTreeMap<u32, &'a Particle>,
+    /// World meshes of the coarse particles, in id order (silhouettes, mesh files).
+    world: &'a [TriMesh],
+    /// The scene without its fines surface (the burial rule's second label render).
+    bare: Option<PreparedScene>,
+    filter: MaskFilter,
+}
+
+/// The kept masks of one view (with their particle and visible fraction) and what was dropped.
+struct ViewLabels<'a> {
+    kept: Vec<(InstanceMask, &'a Particle, f64)>,
+    dropped: DropCounts,
+}
+
+impl<'a> Labelling<'a> {
+    fn new(
+        config: &Config,
+        pile: &'a ballast_pile::Pile,
+        rs: &ballast_render::RenderScene,
+        world: &'a [TriMesh],
+    ) -> Result<Self, String> {
+        let rule = if config.pile.layout == LayoutName::Paper {
+            LabelRule::FinesBurial
+        } else {
+            LabelRule::Silhouette
+        };
+        let labelled: Vec<&Particle> = match rule {
+            LabelRule::FinesBurial => pile.particles.iter().chain(&pile.small).collect(),
+            LabelRule::Silhouette => pile.particles.iter().collect(),
+        };
+        let bare = match rule {
+            LabelRule::FinesBurial => {
+                let bare = render_scene::without_fines(rs, &pile.fines);
+                Some(PreparedScene::build(&bare).map_err(|e| format!("render: {e}"))?)
+            }
+            LabelRule::Silhouette => None,
+        };
+        Ok(Labelling {
+            rule,
+            by_id: labelled.iter().map(|p| (p.id, *p)).collect(),
+            world,
+            bare,
+            filter: MaskFilter {
+                min_pixels: config.annotate.min_pixels,
+                min_visible_fraction: config.annotate.min_visible_fraction,
+                min_largest_piece_share: config.annotate.min_largest_piece_share,
+            },
+        })
+    }
+
+    /// The masks of the id pass `passes` seen from `camera`, judged by the scene's rule.
+    fn annotate(&self, camera: &Camera, passes: &Passes) -> Result<ViewLabels<'a>, String> {
+        let masks = instance_masks(&passes.instance, passes.width, passes.height)
+            .map_err(|e| e.to_string())?;
+        let without_fines = match &self.bare {
+            Some(bare) => id_pixel_counts(&render_passes(bare, camera).instance),
+            None => BTreeMap::new(),
+        };
+        let mut dropped = DropCounts::default();
+        let mut kept = Vec::new();
+        for m in masks {
+            let Some(p) = self.by_id.get(&m.id).copied() else {
+                return Err(format!(
+                    "id pass holds particle {} that the pile does not have",
+                    m.id
+                ));
+            };
+            let (verdict, vf) = match self.rule {
+                LabelRule::FinesBurial => {
+                    let bare = without_fines.get(&m.id).copied().unwrap_or(0);
+                    (
+                        self.filter.judge_burial(&m, bare),
+                        unburied_fraction(m.pixels, bare),
+                    )
+                }
+                LabelRule::Silhouette => {
+                    let wm = &self.world[(p.id - 1) as usize];
+                    let sil = silhouette(camera, &wm.vertices, &wm.triangles).pixels();
+                    (self.filter.judge(&m, sil), visible_fraction(m.pixels, sil))
+                }
+            };
+            match verdict {
+                Some(r) => dropped.add(r),
+                None => kept.push((m, p, vf)),
+            }
+        }
+        Ok(ViewLabels { kept, dropped })
+    }
+}
+
+/// The COCO images (one per lighting) of an annotated view and their annotations.
+fn coco_entries(
+    index: u64,
+    id: &str,
+    gradation: &str,
+    view: &View,
+    lightings: &[String],
+    labels: &ViewLabels,
+) -> (Vec<Image>, Vec<Annotation>) {
+    let mut images = Vec::new();
+    let mut annotations = Vec::new();
+    let suffix = view.role.suffix();
+    for (l, name) in lightings.iter().enumerate() {
+        let mut extra = serde_json::Map::new();
+        extra.insert("scene".into(), json!(id));
+        extra.insert("lighting".into(), json!(name));
+        extra.insert("gradation".into(), json!(gradation));
+        let iid = match view.role {
+            ViewRole::Frame(k) => {
+                extra.insert("frame".into(), json!(k));
+                frame_image_id(index, k, l)
+            }
+            ViewRole::Top | ViewRole::Ring(_) => image_id(index, l),
+        };
+        images.push(Image {
+            id: iid,
+            // Relative to the dataset folder, the image root of `coco/annotations.json`
+            // (ballast_coco::paths::image_root): no `..` for tools that refuse it.
+            file_name: format!("scenes/{id}/rgb_{name}{suffix}.png"),
+            width: view.camera.width,
+            height: view.camera.height,
+            extra,
+        });
+        for (m, p, vf) in &labels.kept {
+            let mut extra = serde_json::Map::new();
+            extra.insert("particle_id".into(), json!(p.id));
+            extra.insert("scene".into(), json!(id));
+            extra.insert("size_mm".into(), json!(p.size * 1e3));
+            extra.insert("visible_fraction".into(), json!(vf));
+            annotations.push(Annotation {
+                id: annotation_id(iid, p.id),
+                image_id: iid,
+                category_id: 1,
+                segmentation: Some(Segmentation::from_rle(&m.rle)),
+                area: Some(m.pixels as f64),
+                bbox: Some(m.bbox()),
+                iscrowd: 0,
+                score: None,
+                extra,
+            });
+        }
+    }
+    (images, annotations)
 }
 
 /// Generates scene `index` (`id`) into `dir`, calling `stage` with the name of each stage as
@@ -277,137 +471,54 @@ pub fn generate_scene(
         recipe,
         scene,
         render: rs,
-        top,
+        views,
         setups,
         settings,
         ..
     } = plan;
     let pile = &scene.pile;
     let res = config.render.resolution;
+    let top = &views.top.camera;
 
-    // Render: top view under every lighting, plus exact passes.
+    // Render: the top view under every lighting, plus exact passes.
     stage("render");
     let t1 = Instant::now();
     let prepared = PreparedScene::build(&rs).map_err(|e| format!("render: {e}"))?;
-    let out =
-        render_setups(&prepared, &top, &setups, &settings).map_err(|e| format!("render: {e}"))?;
-    let photos = crate::photo::photos_of(&recipe, out.images.len());
-    output::write_all_photo(&out, &top, dir, "", config.outputs.rgb_exr, &photos)
-        .map_err(|e| e.to_string())?;
-    if !config.outputs.normal_exr {
-        let _ = std::fs::remove_file(dir.join("normal.exr"));
-    }
-    let t_render = t1.elapsed().as_secs_f64();
+    let out = render_view(
+        &prepared, &views.top, &setups, &settings, &recipe, config, dir,
+    )?;
+    let mut t_render = t1.elapsed().as_secs_f64();
 
-    // Masks and COCO.
+    // Masks and COCO, for the top view and then each camera-path frame (rendered here, so
+    // that only one frame's films are held at a time).
     stage("masks");
     let t2 = Instant::now();
-    let passes = &out.passes;
-    let masks =
-        instance_masks(&passes.instance, passes.width, passes.height).map_err(|e| e.to_string())?;
-    let filter = MaskFilter {
-        min_pixels: config.annotate.min_pixels,
-        min_visible_fraction: config.annotate.min_visible_fraction,
-        min_largest_piece_share: config.annotate.min_largest_piece_share,
-    };
-    let rule = if config.pile.layout == LayoutName::Paper {
-        LabelRule::FinesBurial
-    } else {
-        LabelRule::Silhouette
-    };
-    let labelled: Vec<&Particle> = match rule {
-        LabelRule::FinesBurial => pile.particles.iter().chain(&pile.small).collect(),
-        LabelRule::Silhouette => pile.particles.iter().collect(),
-    };
-    let by_id: BTreeMap<u32, &Particle> = labelled.iter().map(|p| (p.id, *p)).collect();
     let world: Vec<TriMesh> = pile.particles.iter().map(|p| world_mesh(p, lib)).collect();
-    let without_fines = match rule {
-        LabelRule::FinesBurial => {
-            let bare = render_scene::without_fines(&rs, &pile.fines);
-            let bare = PreparedScene::build(&bare).map_err(|e| format!("render: {e}"))?;
-            id_pixel_counts(&render_passes(&bare, &top).instance)
-        }
-        LabelRule::Silhouette => BTreeMap::new(),
-    };
-    let mut dropped = DropCounts::default();
-    let mut kept = Vec::new();
-    for m in &masks {
-        let Some(p) = by_id.get(&m.id) else {
-            return Err(format!(
-                "id pass holds particle {} that the pile does not have",
-                m.id
-            ));
-        };
-        let (verdict, vf) = match rule {
-            LabelRule::FinesBurial => {
-                let bare = without_fines.get(&m.id).copied().unwrap_or(0);
-                (
-                    filter.judge_burial(m, bare),
-                    unburied_fraction(m.pixels, bare),
-                )
-            }
-            LabelRule::Silhouette => {
-                let wm = &world[(p.id - 1) as usize];
-                let sil = silhouette(&top, &wm.vertices, &wm.triangles).pixels();
-                (filter.judge(m, sil), visible_fraction(m.pixels, sil))
-            }
-        };
-        match verdict {
-            Some(r) => dropped.add(r),
-            None => kept.push((m, *p, vf)),
-        }
-    }
-    let instances_3d = match rule {
-        LabelRule::FinesBurial => labelled
-            .iter()
-            .filter(|p| {
-                let m = &lib.shapes[p.shape as usize].mesh;
-                m.vertices.iter().any(|&v| {
-                    let w = p.to_world(v);
-                    w[2] > pile.fines.surface_at(w[0], w[1])
-                })
-            })
-            .count(),
-        LabelRule::Silhouette => pile.particles.len(),
-    };
-    let mut images = Vec::new();
-    let mut annotations = Vec::new();
-    for (l, (name, _)) in out.images.iter().enumerate() {
-        let iid = image_id(index, l);
-        let mut extra = serde_json::Map::new();
-        extra.insert("scene".into(), json!(id));
-        extra.insert("lighting".into(), json!(name));
-        extra.insert("gradation".into(), json!(gradation.name));
-        images.push(Image {
-            id: iid,
-            // Relative to the dataset folder, the image root of `coco/annotations.json`
-            // (ballast_coco::paths::image_root): no `..` for tools that refuse it.
-            file_name: format!("scenes/{id}/rgb_{name}.png"),
-            width: res,
-            height: res,
-            extra,
-        });
-        for (m, p, vf) in &kept {
-            let mut extra = serde_json::Map::new();
-            extra.insert("particle_id".into(), json!(p.id));
-            extra.insert("scene".into(), json!(id));
-            extra.insert("size_mm".into(), json!(p.size * 1e3));
-            extra.insert("visible_fraction".into(), json!(vf));
-            annotations.push(Annotation {
-                id: annotation_id(iid, p.id),
-                image_id: iid,
-                category_id: 1,
-                segmentation: Some(Segmentation::from_rle(&m.rle)),
-                area: Some(m.pixels as f64),
-                bbox: Some(m.bbox()),
-                iscrowd: 0,
-                score: None,
-                extra,
-            });
-        }
-    }
+    let labelling = Labelling::new(config, pile, &rs, &world)?;
+    let passes = &out.passes;
+    let names: Vec<String> = out.images.iter().map(|(n, _)| n.clone()).collect();
+    let top_labels = labelling.annotate(top, passes)?;
+    let (mut images, mut annotations) =
+        coco_entries(index, id, &gradation.name, &views.top, &names, &top_labels);
     let n_images = images.len();
     let n_ann = annotations.len();
+    let dropped = top_labels.dropped;
+    let mut t_masks = t2.elapsed().as_secs_f64();
+    let (mut n_frame_images, mut n_frame_ann) = (0, 0);
+    for frame in &views.frames {
+        let t = Instant::now();
+        let o = render_view(&prepared, frame, &setups, &settings, &recipe, config, dir)?;
+        t_render += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let labels = labelling.annotate(&frame.camera, &o.passes)?;
+        let (i, a) = coco_entries(index, id, &gradation.name, frame, &names, &labels);
+        n_frame_images += i.len();
+        n_frame_ann += a.len();
+        images.extend(i);
+        annotations.extend(a);
+        t_masks += t.elapsed().as_secs_f64();
+    }
+    let t2 = Instant::now();
     write_json(
         &dir.join("coco.json"),
         &CocoFragment {
@@ -424,62 +535,68 @@ pub fn generate_scene(
         res,
     )
     .map_err(|e| e.to_string())?;
-    let t_masks = t2.elapsed().as_secs_f64();
+    t_masks += t2.elapsed().as_secs_f64();
+    let instances_3d = match labelling.rule {
+        LabelRule::FinesBurial => labelling
+            .by_id
+            .values()
+            .filter(|p| {
+                let m = &lib.shapes[p.shape as usize].mesh;
+                m.vertices.iter().any(|&v| {
+                    let w = p.to_world(v);
+                    w[2] > pile.fines.surface_at(w[0], w[1])
+                })
+            })
+            .count(),
+        LabelRule::Silhouette => pile.particles.len(),
+    };
 
     // Heightmap from an orthographic top-down pass.
     stage("heightmap and point cloud");
     let t3 = Instant::now();
-    let hres = config.annotate.heightmap_resolution;
-    let hcam =
-        Camera::top_down_orthographic(&rs.container, hres, hres, rs.container.wall_height as f64);
-    let hp = render_passes(&prepared, &hcam);
-    let heights = heightmap::from_top_down_depth(&hcam, &hp.depth).map_err(|e| e.to_string())?;
+    let hcam = &views.heightmap;
+    let hres = hcam.width;
+    let hp = render_passes(&prepared, hcam);
+    let heights = heightmap::from_top_down_depth(hcam, &hp.depth).map_err(|e| e.to_string())?;
     exr_io::write_f32(&dir.join("heightmap.exr"), "Y", hres, hres, &heights)
         .map_err(|e| e.to_string())?;
     heightmap::write_preview(&dir.join("heightmap.png"), hres, hres, &heights)
         .map_err(|e| e.to_string())?;
-    output::write_camera_json(&dir.join("heightmap_camera.json"), &hcam)
+    output::write_camera_json(&dir.join("heightmap_camera.json"), hcam)
         .map_err(|e| e.to_string())?;
 
     // Fused point cloud: the top view and an oblique ring.
     let mut points_3d = 0;
     if config.outputs.pointcloud {
-        let ring = Camera::oblique_ring(
-            &rs.container,
-            config.annotate.oblique_views,
-            config.annotate.oblique_resolution,
-            config.annotate.oblique_resolution,
-            45.0,
-            40.0,
-        );
         let ring_settings = RenderSettings {
             spp: config.render.spp.clamp(1, 4),
             ..settings.clone()
         };
         let mut ring_out = Vec::new();
-        for (v, cam) in ring.iter().enumerate() {
+        for view in &views.ring {
+            let cam = &view.camera;
             let o = render_setups(
                 &prepared,
                 cam,
                 &setups[..1],
                 &RenderSettings {
-                    seed: settings.seed ^ (v as u64 + 1),
+                    seed: view.seed(recipe.render_seed),
                     ..ring_settings.clone()
                 },
             )
             .map_err(|e| format!("render: {e}"))?;
-            output::write_camera_json(&dir.join(format!("camera_view{}.json", v + 1)), cam)
+            output::write_camera_json(&dir.join(format!("camera{}.json", view.role.suffix())), cam)
                 .map_err(|e| e.to_string())?;
             ring_out.push((cam, o.passes, output::film_to_srgb8(&o.images[0].1, 0.0)));
         }
-        let mut views = vec![ViewPasses {
-            camera: &top,
+        let mut fused = vec![ViewPasses {
+            camera: top,
             depth: &passes.depth,
             ids: &passes.instance,
             rgb: first_rgb.as_raw(),
         }];
         for (cam, p, rgb) in &ring_out {
-            views.push(ViewPasses {
+            fused.push(ViewPasses {
                 camera: cam,
                 depth: &p.depth,
                 ids: &p.instance,
@@ -487,7 +604,7 @@ pub fn generate_scene(
             });
         }
         let cloud = fuse(
-            &views,
+            &fused,
             config.annotate.pointcloud_points,
             recipe.render_seed,
         )
@@ -496,7 +613,6 @@ pub fn generate_scene(
         write_ply(&dir.join("pointcloud.ply"), &cloud).map_err(|e| e.to_string())?;
     }
     let t_labels = t3.elapsed().as_secs_f64();
-
     // Geometry labels: boxes, meshes, tables.
     stage("boxes, meshes, tables");
     let t4 = Instant::now();
@@ -567,11 +683,16 @@ pub fn generate_scene(
         realised_fi_9_5: scene.realised_indices.fi_9_5,
         psd_max_deviation: scene.psd_max_deviation.1,
         particles: pile.particles.len(),
-        labelled_small: labelled.len() - pile.particles.len(),
+        labelled_small: match labelling.rule {
+            LabelRule::FinesBurial => pile.small.len(),
+            LabelRule::Silhouette => 0,
+        },
         instances_3d,
-        label_rule: rule,
+        label_rule: labelling.rule,
         images: n_images,
         instances_2d: n_ann,
+        frame_images: n_frame_images,
+        frame_instances_2d: n_frame_ann,
         dropped,
         points_3d,
     };
@@ -587,6 +708,11 @@ pub fn generate_scene(
             })
         })
         .collect();
+    let mut cameras = json!({ "top": top, "heightmap": hcam });
+    if !views.frames.is_empty() {
+        let frames: Vec<&Camera> = views.frames.iter().map(|v| &v.camera).collect();
+        cameras["frames"] = json!(frames);
+    }
     let doc = json!({
         "summary": summary,
         "recipe": recipe,
@@ -609,7 +735,7 @@ pub fn generate_scene(
             "realised_indices": scene.realised_indices,
             "max_deviation": { "sieve_mm": scene.psd_max_deviation.0 * 1e3, "points": scene.psd_max_deviation.1 },
         },
-        "cameras": { "top": top, "heightmap": hcam },
+        "cameras": cameras,
         // Backends round differently, so a dataset's scenes must all come from one of them.
         "render": { "accel": prepared.backend().name() },
         "timings": {

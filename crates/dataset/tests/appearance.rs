@@ -29,12 +29,12 @@ fn measure(layout: &str, fi: &str, res: u32) -> (StoneStats, f64) {
     let id = &config.scene_ids()[0];
     let plan = plan_scene(&config, &lib, &g, 0, id).unwrap();
     let prepared = PreparedScene::build(&plan.render).unwrap();
-    let out = render_setups(&prepared, &plan.top, &plan.setups, &plan.settings).unwrap();
+    let out = render_setups(&prepared, plan.top(), &plan.setups, &plan.settings).unwrap();
     let rgb = film_to_srgb8(&out.images[0].1, 0.0);
     // Issue 18 counted stones of at least 200 pixels at 768 px; the same share of the image.
     let min_pixels = (200.0 * (res as f64 / 768.0).powi(2)).max(12.0) as usize;
     let stats = stone_stats(rgb.as_raw(), &out.passes.instance, min_pixels);
-    let cover = fines_cover_pass(&prepared, &plan.top);
+    let cover = fines_cover_pass(&prepared, plan.top());
     let (mut sum, mut n) = (0.0f64, 0usize);
     for (c, &id) in cover.iter().zip(&out.passes.instance) {
         if id != 0 {

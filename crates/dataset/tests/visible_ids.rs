@@ -177,8 +177,8 @@ fn check(fi: &str) {
     let id = &config.scene_ids()[0];
     let plan = plan_scene(&config, &lib, &g, 0, id).unwrap();
     let prepared = PreparedScene::build(&plan.render).unwrap();
-    let pass = render_passes(&prepared, &plan.top);
-    let zb = ZBuffer::scene(&plan.top, &plan.render);
+    let pass = render_passes(&prepared, plan.top());
+    let zb = ZBuffer::scene(plan.top(), &plan.render);
 
     let count = |ids: &[u32]| {
         let mut m: BTreeMap<u32, usize> = BTreeMap::new();

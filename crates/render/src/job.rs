@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::camera::Camera;
+use crate::camera::{ring_views, Camera, TopView, Trajectory, ViewRole};
 use crate::integrator::PathSettings;
 use crate::light::{LightSetup, LightingSpec};
 use crate::render::{render_setups, Adaptive, PreparedScene, RenderSettings, RenderStats};
@@ -17,22 +17,27 @@ use crate::scene::RenderScene;
 use crate::{RenderError, Result};
 
 /// Which views to render.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Views {
-    /// The top-down pinhole covering the container (field of view 40°).
-    TopDown,
-    /// The top-down orthographic (line-scan) view.
-    Orthographic,
-    /// `n` oblique pinhole views at 45° elevation (for point clouds), file suffix `_view<k>`.
+    /// One top-down view (a generated scene's own, see `ballast-synth render`).
+    Top(TopView),
+    /// `n` oblique pinhole views (for point clouds), file suffix `_view<k>` (k from 1).
     Ring(u32),
+    /// The frames of a camera path taken by the top view `top`, file suffix `_frame<kkk>`.
+    Trajectory {
+        /// The camera carried along the path.
+        top: TopView,
+        /// The path.
+        path: Trajectory,
+    },
 }
 
 impl Views {
     /// Parses `topdown`, `ortho` or `ring:N`.
     pub fn parse(s: &str) -> Result<Self> {
         match s {
-            "topdown" => Ok(Views::TopDown),
-            "ortho" | "orthographic" => Ok(Views::Orthographic),
+            "topdown" => Ok(Views::Top(TopView::pinhole())),
+            "ortho" | "orthographic" => Ok(Views::Top(TopView::orthographic())),
             _ => match s.strip_prefix("ring:").and_then(|n| n.parse::<u32>().ok()) {
                 Some(n) if n >= 1 => Ok(Views::Ring(n)),
                 _ => Err(RenderError::InvalidSetting(format!(
@@ -42,17 +47,20 @@ impl Views {
         }
     }
 
-    /// The cameras of these views for `scene` at `px` x `px` pixels.
-    pub fn cameras(&self, scene: &RenderScene, px: u32) -> Vec<Camera> {
-        match *self {
-            Views::TopDown => vec![Camera::top_down_pinhole(&scene.container, px, px, 40.0)],
-            Views::Orthographic => vec![Camera::top_down_orthographic(
-                &scene.container,
-                px,
-                px,
-                scene.container.wall_height as f64,
-            )],
-            Views::Ring(n) => Camera::oblique_ring(&scene.container, n, px, px, 45.0, 40.0),
+    /// The cameras of these views for `scene` at `px` x `px` pixels, each with its role (which
+    /// gives its seed and file suffix).
+    pub fn cameras(&self, scene: &RenderScene, px: u32) -> Vec<(ViewRole, Camera)> {
+        let c = &scene.container;
+        match self {
+            Views::Top(top) => vec![(ViewRole::Top, top.camera(c, px, px))],
+            Views::Ring(n) => (0..)
+                .map(ViewRole::Ring)
+                .zip(ring_views(c, *n, px))
+                .collect(),
+            Views::Trajectory { top, path } => (0..)
+                .map(ViewRole::Frame)
+                .zip(path.cameras(&top.camera(c, px, px), c))
+                .collect(),
         }
     }
 }
@@ -161,13 +169,6 @@ pub fn read_scene(path: &Path) -> Result<RenderScene> {
     })
 }
 
-/// The sampler seed of view `k` of a job seeded `seed`: each view gets its own stream.
-/// `generate` seeds its top view the same way, so `render` of a generated scene with its
-/// recipe's seed reproduces the dataset's images byte for byte.
-pub fn view_seed(seed: u64, k: usize) -> u64 {
-    crate::sampler::mix64(seed ^ k as u64)
-}
-
 /// Runs the job on the scene file `job.scene`.
 pub fn run_job(job: &RenderJob) -> Result<JobReport> {
     let t0 = Instant::now();
@@ -204,22 +205,17 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
     let cams = job.views.cameras(&scene, job.resolution);
     let mut files = Vec::new();
     let mut views = Vec::new();
-    for (k, cam) in cams.iter().enumerate() {
+    for (role, cam) in &cams {
         let s = RenderSettings {
-            seed: view_seed(settings.seed, k),
+            seed: role.seed(settings.seed),
             ..settings.clone()
         };
         let out = render_setups(&prepared, cam, &lights, &s)?;
-        let suffix = if matches!(job.views, Views::Ring(_)) {
-            format!("_view{k}")
-        } else {
-            String::new()
-        };
         files.extend(crate::output::write_all(
             &out,
             cam,
             &job.out,
-            &suffix,
+            &role.suffix(),
             job.linear_exr,
             job.exposure_ev,
         )?);

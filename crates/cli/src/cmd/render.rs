@@ -11,9 +11,11 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use ballast_dataset::saved::{default_lightings_and_seed, is_saved_scene, load_saved_scene};
+use ballast_dataset::saved::{
+    default_lightings_and_seed, is_saved_scene, load_saved_scene, views_for,
+};
 use ballast_render::integrator::PathSettings;
-use ballast_render::job::{run_job, run_job_on, RenderJob, TextureFolders, Views};
+use ballast_render::job::{run_job, run_job_on, RenderJob, TextureFolders};
 use ballast_render::light::LightingSpec;
 use ballast_render::Adaptive;
 
@@ -35,7 +37,10 @@ pub struct Args {
     /// (.hdr/.exr). Default: a generated scene's own lightings, else sun,overcast,shade.
     #[arg(long)]
     pub lighting: Option<String>,
-    /// Views: topdown (pinhole), ortho (line scan) or ring:N (oblique views for point clouds).
+    /// Views: topdown, ortho (line scan), ring:N (oblique views for point clouds) or
+    /// trajectory. For a generated scene, topdown is its dataset's own top camera and
+    /// trajectory its dataset's camera path ([render.trajectory]); else topdown is a pinhole
+    /// covering the container.
     #[arg(long, default_value = "topdown")]
     pub camera: String,
     /// Sampler seed. Default: a generated scene's own render seed, else 0.
@@ -116,7 +121,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resolution: args.resolution,
         spp: args.spp,
         lightings,
-        views: Views::parse(&args.camera).context("--camera")?,
+        views: views_for(saved.as_ref(), &args.camera)
+            .map_err(anyhow::Error::msg)
+            .context("--camera")?,
         seed,
         threads: args.threads,
         linear_exr: args.exr,

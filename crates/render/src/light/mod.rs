@@ -96,59 +96,147 @@ impl LightingSpec {
         }
     }
 
-    /// Parses a comma-separated list: `sun`, `sun:ELEV:AZ`, `overcast`, `shade`, `hdr:FILE`,
-    /// `uniform`.
+    /// Parses a comma-separated list of [`LightingName`]s, each with its fixed defaults
+    /// ([`LightingName::default_spec`]).
     pub fn parse_list(s: &str) -> Result<Vec<Self>> {
-        let mut out = Vec::new();
-        for item in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
-            let spec = if item == "sun" {
-                Self::default_sun()
-            } else if let Some(rest) = item.strip_prefix("sun:") {
-                let parts: Vec<&str> = rest.split(':').collect();
-                let num = |k: usize| -> Result<f32> {
-                    parts
-                        .get(k)
-                        .and_then(|p| p.parse::<f32>().ok())
-                        .ok_or_else(|| {
-                            RenderError::InvalidSetting(format!(
-                                "lighting '{item}': expected sun:ELEVATION_DEG:AZIMUTH_DEG"
-                            ))
-                        })
-                };
-                let el = num(0)?;
-                if !(0.0..=90.0).contains(&el) {
-                    return Err(RenderError::InvalidSetting(format!(
-                        "lighting '{item}': elevation {el} not in 0..90"
-                    )));
-                }
-                LightingSpec::Sun {
-                    elevation_deg: el,
-                    azimuth_deg: num(1)?,
-                    turbidity: 3.0,
-                }
-            } else if item == "overcast" {
-                LightingSpec::Overcast
-            } else if item == "shade" {
-                LightingSpec::Shade { turbidity: 3.0 }
-            } else if item == "uniform" {
-                LightingSpec::Uniform { radiance: [1.0; 3] }
-            } else if let Some(p) = item.strip_prefix("hdr:") {
-                LightingSpec::Hdr {
-                    path: PathBuf::from(p),
-                    rotation_deg: 0.0,
-                    intensity: 1.0,
-                }
-            } else {
-                return Err(RenderError::InvalidSetting(format!(
-                    "unknown lighting '{item}' (expected sun, sun:EL:AZ, overcast, shade, uniform or hdr:FILE)"
-                )));
-            };
-            out.push(spec);
-        }
+        let out = s
+            .split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .map(|item| LightingName::parse(item).map(|n| n.default_spec()))
+            .collect::<Result<Vec<_>>>()?;
         if out.is_empty() {
             return Err(RenderError::InvalidSetting("empty lighting list".into()));
         }
         Ok(out)
+    }
+}
+
+/// A lighting as a user names it, in a config's `render.lightings` or `render --lighting`:
+/// `sun`, `sun:ELEVATION_DEG:AZIMUTH_DEG`, `overcast`, `shade`, `uniform` or `hdr:FILE`.
+/// The one parser of these names; what is not named (a sun's place, a sky's turbidity, an
+/// HDR map's rotation) is filled in by the caller: fixed defaults on the command line
+/// ([`LightingName::default_spec`]), draws of the scene's recipe in a dataset.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LightingName {
+    /// Sun and clear sky, at a given (elevation, azimuth) in degrees or anywhere.
+    Sun {
+        /// Elevation and azimuth, degrees, when named.
+        at: Option<(f32, f32)>,
+    },
+    /// CIE overcast sky.
+    Overcast,
+    /// Clear sky, sun occluded.
+    Shade,
+    /// A uniform white environment.
+    Uniform,
+    /// An equirectangular HDR environment file.
+    Hdr(PathBuf),
+}
+
+impl LightingName {
+    /// Parses one name; the error names it and lists what is accepted.
+    pub fn parse(item: &str) -> Result<Self> {
+        if item == "sun" {
+            Ok(LightingName::Sun { at: None })
+        } else if let Some(rest) = item.strip_prefix("sun:") {
+            let parts: Vec<&str> = rest.split(':').collect();
+            let num = |k: usize| -> Result<f32> {
+                parts
+                    .get(k)
+                    .and_then(|p| p.parse::<f32>().ok())
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| {
+                        RenderError::InvalidSetting(format!(
+                            "lighting '{item}': expected sun:ELEVATION_DEG:AZIMUTH_DEG"
+                        ))
+                    })
+            };
+            if parts.len() != 2 {
+                return Err(RenderError::InvalidSetting(format!(
+                    "lighting '{item}': expected sun:ELEVATION_DEG:AZIMUTH_DEG"
+                )));
+            }
+            let el = num(0)?;
+            if !(0.0..=90.0).contains(&el) {
+                return Err(RenderError::InvalidSetting(format!(
+                    "lighting '{item}': elevation {el} not in 0..90"
+                )));
+            }
+            Ok(LightingName::Sun {
+                at: Some((el, num(1)?)),
+            })
+        } else if item == "overcast" {
+            Ok(LightingName::Overcast)
+        } else if item == "shade" {
+            Ok(LightingName::Shade)
+        } else if item == "uniform" {
+            Ok(LightingName::Uniform)
+        } else if let Some(p) = item.strip_prefix("hdr:").filter(|p| !p.is_empty()) {
+            Ok(LightingName::Hdr(PathBuf::from(p)))
+        } else {
+            Err(RenderError::InvalidSetting(format!(
+                "unknown lighting '{item}' (expected sun, sun:EL:AZ, overcast, shade, uniform or hdr:FILE)"
+            )))
+        }
+    }
+
+    /// The lighting with fixed defaults for what the name leaves open: the sun of
+    /// [`LightingSpec::default_sun`], turbidity 3, an HDR map unrotated at intensity 1.
+    pub fn default_spec(&self) -> LightingSpec {
+        match self {
+            LightingName::Sun { at: None } => LightingSpec::default_sun(),
+            LightingName::Sun { at: Some((el, az)) } => LightingSpec::Sun {
+                elevation_deg: *el,
+                azimuth_deg: *az,
+                turbidity: 3.0,
+            },
+            LightingName::Overcast => LightingSpec::Overcast,
+            LightingName::Shade => LightingSpec::Shade { turbidity: 3.0 },
+            LightingName::Uniform => LightingSpec::Uniform { radiance: [1.0; 3] },
+            LightingName::Hdr(p) => LightingSpec::Hdr {
+                path: p.clone(),
+                rotation_deg: 0.0,
+                intensity: 1.0,
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for LightingName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LightingName::Sun { at: None } => f.write_str("sun"),
+            LightingName::Sun { at: Some((el, az)) } => write!(f, "sun:{el}:{az}"),
+            LightingName::Overcast => f.write_str("overcast"),
+            LightingName::Shade => f.write_str("shade"),
+            LightingName::Uniform => f.write_str("uniform"),
+            LightingName::Hdr(p) => write!(f, "hdr:{}", p.display()),
+        }
+    }
+}
+
+impl std::str::FromStr for LightingName {
+    type Err = RenderError;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::parse(s)
+    }
+}
+
+// Configs hold lighting names as strings: read through the parser, written back as named.
+impl Serialize for LightingName {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for LightingName {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        Self::parse(&s).map_err(|e| match e {
+            RenderError::InvalidSetting(m) => serde::de::Error::custom(m),
+            e => serde::de::Error::custom(e),
+        })
     }
 }
 
@@ -247,5 +335,52 @@ impl LightSetup {
     pub fn horizontal_irradiance(&self) -> f32 {
         self.env.horizontal_irradiance()
             + self.sun.as_ref().map_or(0.0, |s| s.horizontal_irradiance())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lighting_names_round_trip_and_bad_ones_are_named() {
+        for s in [
+            "sun",
+            "sun:50:135",
+            "sun:12.5:-30",
+            "overcast",
+            "shade",
+            "uniform",
+            "hdr:a/b.exr",
+        ] {
+            let n = LightingName::parse(s).unwrap();
+            assert_eq!(n.to_string(), s);
+            assert_eq!(LightingName::parse(&n.to_string()).unwrap(), n);
+        }
+        for s in [
+            "disco",
+            "sun:95:0",
+            "sun:40",
+            "sun:40:x",
+            "sun:40:10:5",
+            "hdr:",
+            "Sun",
+        ] {
+            let e = LightingName::parse(s).unwrap_err().to_string();
+            assert!(e.contains(&format!("'{s}'")), "{s}: {e}");
+        }
+        // The command line's list takes each name's fixed defaults.
+        let l = LightingSpec::parse_list("sun, shade,sun:30:90").unwrap();
+        assert_eq!(l[0], LightingSpec::default_sun());
+        assert_eq!(l[1], LightingSpec::Shade { turbidity: 3.0 });
+        assert_eq!(
+            l[2],
+            LightingSpec::Sun {
+                elevation_deg: 30.0,
+                azimuth_deg: 90.0,
+                turbidity: 3.0
+            }
+        );
+        assert!(LightingSpec::parse_list(" , ").is_err());
     }
 }
