@@ -21,7 +21,7 @@ use ballast_render::camera::{Camera, ViewRole};
 use ballast_render::light::LightSetup;
 use ballast_render::passes::{render_passes, Passes};
 use ballast_render::render::render_setups;
-use ballast_render::{output, PreparedScene, RenderOutput, RenderSettings};
+use ballast_render::{output, PreparedScene, RenderSettings, RenderStats};
 use ballast_shapes::morphology::feret_box;
 use ballast_shapes::Library;
 use serde::{Deserialize, Serialize};
@@ -179,16 +179,9 @@ impl ScenePlan {
     }
 }
 
-/// Samples the recipe, builds and settles the pile and prepares the render of scene `index`.
-pub fn plan_scene(
-    config: &Config,
-    lib: &Library,
-    gradation: &Gradation,
-    index: u64,
-    id: &str,
-) -> Result<ScenePlan, String> {
-    let t0 = Instant::now();
-    let recipe = SceneRecipe::sample(config, index, id, gradation.clone())?;
+/// Plan: the pile's specification for scene `index` from the config and the layout's
+/// defaults (counts, container, physics and fines overrides).
+fn pile_spec(config: &Config, gradation: &Gradation, index: u64) -> SceneSpec {
     let layout = config.pile.layout.pile_layout();
     let mut spec = SceneSpec::new(gradation.clone(), layout, config.seed);
     spec.scene = index;
@@ -235,6 +228,22 @@ pub fn plan_scene(
         .pile
         .fines_displacement_max_wave
         .unwrap_or(f.displacement_max_wave);
+    spec
+}
+
+/// Samples the recipe and the pile's specification (plan), builds and settles the pile
+/// (pile) and prepares the render of scene `index`: its renderer input, every camera, the
+/// lightings and the settings.
+pub fn plan_scene(
+    config: &Config,
+    lib: &Library,
+    gradation: &Gradation,
+    index: u64,
+    id: &str,
+) -> Result<ScenePlan, String> {
+    let t0 = Instant::now();
+    let recipe = SceneRecipe::sample(config, index, id, gradation.clone())?;
+    let spec = pile_spec(config, gradation, index);
     let scene = build_scene(lib, &spec).map_err(|e| format!("pile: {e}"))?;
     let pile_seconds = t0.elapsed().as_secs_f64();
     let label_small = config.pile.layout == LayoutName::Paper;
@@ -264,43 +273,117 @@ pub fn plan_scene(
     })
 }
 
-/// Renders `view` under every lighting with its own sampler stream and writes its images,
-/// passes and camera with the view's file suffix.
-#[allow(clippy::too_many_arguments)]
+/// One rendered view as the later stages read it (its files are already written).
+struct RenderedView {
+    view: View,
+    /// Exact instance id, depth and normal passes.
+    passes: Passes,
+    /// The first lighting's image, 8-bit sRGB, row-major RGB (overlay, point-cloud colours).
+    rgb: Vec<u8>,
+    /// Render counters.
+    stats: RenderStats,
+}
+
+/// What the render stage hands on: every view's passes (films are dropped once written, so a
+/// long camera path holds passes only), the image names and the backend that traced them.
+struct Renders {
+    top: RenderedView,
+    /// The camera-path frames, in path order.
+    frames: Vec<RenderedView>,
+    /// The oblique ring (empty without a point cloud).
+    ring: Vec<RenderedView>,
+    /// The heightmap camera's passes (depth only is read).
+    heightmap: Passes,
+    /// Image names, one per lighting (`rgb_<name>.png`).
+    lightings: Vec<String>,
+    /// The ray-tracing backend (backends round differently).
+    accel: &'static str,
+    seconds: f64,
+}
+
+/// Renders `view` under `setups` with its own sampler stream and writes what the view
+/// writes, with its file suffix: images, passes and camera for annotated views, the camera
+/// alone for ring views (they feed the point cloud only).
 fn render_view(
     prepared: &PreparedScene,
     view: &View,
     setups: &[LightSetup],
     settings: &RenderSettings,
-    recipe: &SceneRecipe,
-    config: &Config,
-    dir: &Path,
-) -> Result<RenderOutput, String> {
+    (plan, config, dir): (&ScenePlan, &Config, &Path),
+) -> Result<RenderedView, String> {
     let out = render_setups(
         prepared,
         &view.camera,
         setups,
         &RenderSettings {
-            seed: view.seed(recipe.render_seed),
+            seed: view.seed(plan.recipe.render_seed),
             ..settings.clone()
         },
     )
     .map_err(|e| format!("render: {e}"))?;
-    let photos = crate::photo::photos_of(recipe, out.images.len());
     let suffix = view.role.suffix();
-    output::write_all_photo(
-        &out,
-        &view.camera,
-        dir,
-        &suffix,
-        config.outputs.rgb_exr,
-        &photos,
-    )
-    .map_err(|e| e.to_string())?;
-    if !config.outputs.normal_exr {
-        let _ = std::fs::remove_file(dir.join(format!("normal{suffix}.exr")));
+    match view.role {
+        ViewRole::Top | ViewRole::Frame(_) => {
+            let photos = crate::photo::photos_of(&plan.recipe, out.images.len());
+            output::write_all_photo(
+                &out,
+                &view.camera,
+                dir,
+                &suffix,
+                config.outputs.rgb_exr,
+                &photos,
+            )
+            .map_err(|e| e.to_string())?;
+            if !config.outputs.normal_exr {
+                let _ = std::fs::remove_file(dir.join(format!("normal{suffix}.exr")));
+            }
+        }
+        ViewRole::Ring(_) => {
+            output::write_camera_json(&dir.join(format!("camera{suffix}.json")), &view.camera)
+                .map_err(|e| e.to_string())?
+        }
     }
-    Ok(out)
+    Ok(RenderedView {
+        view: view.clone(),
+        rgb: output::film_to_srgb8(&out.images[0].1, 0.0).into_raw(),
+        passes: out.passes,
+        stats: out.stats,
+    })
+}
+
+/// Render views: the top view and every camera-path frame under every lighting, the
+/// oblique ring under the first lighting at low spp, and the heightmap's passes.
+fn render_views(plan: &ScenePlan, config: &Config, dir: &Path) -> Result<Renders, String> {
+    let t = Instant::now();
+    let prepared = PreparedScene::build(&plan.render).map_err(|e| format!("render: {e}"))?;
+    let ctx = (plan, config, dir);
+    let all = &plan.setups[..];
+    let top = render_view(&prepared, &plan.views.top, all, &plan.settings, ctx)?;
+    let frames = plan
+        .views
+        .frames
+        .iter()
+        .map(|v| render_view(&prepared, v, all, &plan.settings, ctx))
+        .collect::<Result<Vec<_>, _>>()?;
+    let ring_settings = RenderSettings {
+        spp: config.render.spp.clamp(1, 4),
+        ..plan.settings.clone()
+    };
+    let ring = plan
+        .views
+        .ring
+        .iter()
+        .map(|v| render_view(&prepared, v, &all[..1], &ring_settings, ctx))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Renders {
+        lightings: plan.setups.iter().map(|s| s.name.clone()).collect(),
+        heightmap: render_passes(&prepared, &plan.views.heightmap),
+        accel: prepared.backend().name(),
+        top,
+        frames,
+        ring,
+        seconds: t.elapsed().as_secs_f64(),
+    })
 }
 
 /// Which particles carry labels in a scene and how each view's masks are judged.
@@ -308,8 +391,8 @@ struct Labelling<'a> {
     rule: LabelRule,
     /// The labelled particles by id.
     by_id: BTreeMap<u32, &'a Particle>,
-    /// World meshes of the coarse particles, in id order (silhouettes, mesh files).
-    world: &'a [TriMesh],
+    /// World meshes of the coarse particles, in id order (silhouettes).
+    world: Vec<TriMesh>,
     /// The scene without its fines surface (the burial rule's second label render).
     bare: Option<PreparedScene>,
     filter: MaskFilter,
@@ -322,12 +405,8 @@ struct ViewLabels<'a> {
 }
 
 impl<'a> Labelling<'a> {
-    fn new(
-        config: &Config,
-        pile: &'a ballast_pile::Pile,
-        rs: &ballast_render::RenderScene,
-        world: &'a [TriMesh],
-    ) -> Result<Self, String> {
+    fn new(config: &Config, plan: &'a ScenePlan, lib: &Library) -> Result<Self, String> {
+        let pile = &plan.scene.pile;
         let rule = if config.pile.layout == LayoutName::Paper {
             LabelRule::FinesBurial
         } else {
@@ -339,7 +418,7 @@ impl<'a> Labelling<'a> {
         };
         let bare = match rule {
             LabelRule::FinesBurial => {
-                let bare = render_scene::without_fines(rs, &pile.fines);
+                let bare = render_scene::without_fines(&plan.render, &pile.fines);
                 Some(PreparedScene::build(&bare).map_err(|e| format!("render: {e}"))?)
             }
             LabelRule::Silhouette => None,
@@ -347,7 +426,7 @@ impl<'a> Labelling<'a> {
         Ok(Labelling {
             rule,
             by_id: labelled.iter().map(|p| (p.id, *p)).collect(),
-            world,
+            world: pile.particles.iter().map(|p| world_mesh(p, lib)).collect(),
             bare,
             filter: MaskFilter {
                 min_pixels: config.annotate.min_pixels,
@@ -399,13 +478,12 @@ impl<'a> Labelling<'a> {
 
 /// The COCO images (one per lighting) of an annotated view and their annotations.
 fn coco_entries(
-    index: u64,
-    id: &str,
-    gradation: &str,
+    recipe: &SceneRecipe,
     view: &View,
     lightings: &[String],
     labels: &ViewLabels,
 ) -> (Vec<Image>, Vec<Annotation>) {
+    let (index, id) = (recipe.index, recipe.id.as_str());
     let mut images = Vec::new();
     let mut annotations = Vec::new();
     let suffix = view.role.suffix();
@@ -413,7 +491,7 @@ fn coco_entries(
         let mut extra = serde_json::Map::new();
         extra.insert("scene".into(), json!(id));
         extra.insert("lighting".into(), json!(name));
-        extra.insert("gradation".into(), json!(gradation));
+        extra.insert("gradation".into(), json!(recipe.gradation.name));
         let iid = match view.role {
             ViewRole::Frame(k) => {
                 extra.insert("frame".into(), json!(k));
@@ -452,8 +530,92 @@ fn coco_entries(
     (images, annotations)
 }
 
+/// What the annotate stage hands on: the scene's COCO fragment and its counts.
+struct Annotations {
+    coco: CocoFragment,
+    rule: LabelRule,
+    /// Small particles labelled like the coarse ones.
+    labelled_small: usize,
+    /// Labelled particles with some part above the fines (see [`SceneSummary::instances_3d`]).
+    instances_3d: usize,
+    /// Top-view images and their annotations.
+    images: usize,
+    instances_2d: usize,
+    /// Frame images and their annotations.
+    frame_images: usize,
+    frame_instances_2d: usize,
+    /// Masks the top view dropped, by reason.
+    dropped: DropCounts,
+    seconds: f64,
+}
+
+/// Annotate: masks of every annotated view (the top view, then the frames), judged by the
+/// layout's label rule from that view's camera, as COCO images and annotations.
+fn annotate(
+    plan: &ScenePlan,
+    renders: &Renders,
+    config: &Config,
+    lib: &Library,
+) -> Result<Annotations, String> {
+    let t = Instant::now();
+    let pile = &plan.scene.pile;
+    let labelling = Labelling::new(config, plan, lib)?;
+    let mut coco = CocoFragment {
+        images: Vec::new(),
+        annotations: Vec::new(),
+    };
+    let (mut images, mut instances_2d, mut frame_images, mut frame_instances_2d) = (0, 0, 0, 0);
+    let mut dropped = DropCounts::default();
+    for r in std::iter::once(&renders.top).chain(&renders.frames) {
+        let labels = labelling.annotate(&r.view.camera, &r.passes)?;
+        let (i, a) = coco_entries(&plan.recipe, &r.view, &renders.lightings, &labels);
+        match r.view.role {
+            ViewRole::Frame(_) => {
+                frame_images += i.len();
+                frame_instances_2d += a.len();
+            }
+            ViewRole::Top | ViewRole::Ring(_) => {
+                images += i.len();
+                instances_2d += a.len();
+                dropped = labels.dropped;
+            }
+        }
+        coco.images.extend(i);
+        coco.annotations.extend(a);
+    }
+    let (labelled_small, instances_3d) = match labelling.rule {
+        LabelRule::FinesBurial => (
+            pile.small.len(),
+            labelling
+                .by_id
+                .values()
+                .filter(|p| {
+                    let m = &lib.shapes[p.shape as usize].mesh;
+                    m.vertices.iter().any(|&v| {
+                        let w = p.to_world(v);
+                        w[2] > pile.fines.surface_at(w[0], w[1])
+                    })
+                })
+                .count(),
+        ),
+        LabelRule::Silhouette => (0, pile.particles.len()),
+    };
+    Ok(Annotations {
+        coco,
+        rule: labelling.rule,
+        labelled_small,
+        instances_3d,
+        images,
+        instances_2d,
+        frame_images,
+        frame_instances_2d,
+        dropped,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
 /// Generates scene `index` (`id`) into `dir`, calling `stage` with the name of each stage as
-/// it starts (for progress display).
+/// it starts (for progress display): plan and pile, render views, annotate, export.
 pub fn generate_scene(
     config: &Config,
     lib: &Library,
@@ -466,98 +628,48 @@ pub fn generate_scene(
     let t0 = Instant::now();
     stage("pile");
     let plan = plan_scene(config, lib, gradation, index, id)?;
-    let t_pile = plan.pile_seconds;
-    let ScenePlan {
-        recipe,
-        scene,
-        render: rs,
-        views,
-        setups,
-        settings,
-        ..
-    } = plan;
-    let pile = &scene.pile;
-    let res = config.render.resolution;
-    let top = &views.top.camera;
-
-    // Render: the top view under every lighting, plus exact passes.
     stage("render");
-    let t1 = Instant::now();
-    let prepared = PreparedScene::build(&rs).map_err(|e| format!("render: {e}"))?;
-    let out = render_view(
-        &prepared, &views.top, &setups, &settings, &recipe, config, dir,
-    )?;
-    let mut t_render = t1.elapsed().as_secs_f64();
-
-    // Masks and COCO, for the top view and then each camera-path frame (rendered here, so
-    // that only one frame's films are held at a time).
+    let renders = render_views(&plan, config, dir)?;
     stage("masks");
+    let labels = annotate(&plan, &renders, config, lib)?;
+    export(&plan, &renders, &labels, config, lib, dir, stage, t0)
+}
+
+/// Export: every file of the scene folder but the renders (written by their views): COCO
+/// fragment, overlay, heightmap, point cloud, boxes, meshes, tables, grains and scene.json.
+#[allow(clippy::too_many_arguments)]
+fn export(
+    plan: &ScenePlan,
+    renders: &Renders,
+    labels: &Annotations,
+    config: &Config,
+    lib: &Library,
+    dir: &Path,
+    stage: &dyn Fn(&str),
+    t0: Instant,
+) -> Result<SceneSummary, String> {
+    let (recipe, scene) = (&plan.recipe, &plan.scene);
+    let pile = &scene.pile;
+    let top = &renders.top;
     let t2 = Instant::now();
-    let world: Vec<TriMesh> = pile.particles.iter().map(|p| world_mesh(p, lib)).collect();
-    let labelling = Labelling::new(config, pile, &rs, &world)?;
-    let passes = &out.passes;
-    let names: Vec<String> = out.images.iter().map(|(n, _)| n.clone()).collect();
-    let top_labels = labelling.annotate(top, passes)?;
-    let (mut images, mut annotations) =
-        coco_entries(index, id, &gradation.name, &views.top, &names, &top_labels);
-    let n_images = images.len();
-    let n_ann = annotations.len();
-    let dropped = top_labels.dropped;
-    let mut t_masks = t2.elapsed().as_secs_f64();
-    let (mut n_frame_images, mut n_frame_ann) = (0, 0);
-    for frame in &views.frames {
-        let t = Instant::now();
-        let o = render_view(&prepared, frame, &setups, &settings, &recipe, config, dir)?;
-        t_render += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let labels = labelling.annotate(&frame.camera, &o.passes)?;
-        let (i, a) = coco_entries(index, id, &gradation.name, frame, &names, &labels);
-        n_frame_images += i.len();
-        n_frame_ann += a.len();
-        images.extend(i);
-        annotations.extend(a);
-        t_masks += t.elapsed().as_secs_f64();
-    }
-    let t2 = Instant::now();
-    write_json(
-        &dir.join("coco.json"),
-        &CocoFragment {
-            images,
-            annotations,
-        },
-    )?;
-    let first_rgb = output::film_to_srgb8(&out.images[0].1, 0.0);
+    write_json(&dir.join("coco.json"), &labels.coco)?;
     overlay::write_overlay(
         &dir.join("overlay.png"),
-        first_rgb.as_raw(),
-        &passes.instance,
-        res,
-        res,
+        &top.rgb,
+        &top.passes.instance,
+        top.view.camera.width,
+        top.view.camera.height,
     )
     .map_err(|e| e.to_string())?;
-    t_masks += t2.elapsed().as_secs_f64();
-    let instances_3d = match labelling.rule {
-        LabelRule::FinesBurial => labelling
-            .by_id
-            .values()
-            .filter(|p| {
-                let m = &lib.shapes[p.shape as usize].mesh;
-                m.vertices.iter().any(|&v| {
-                    let w = p.to_world(v);
-                    w[2] > pile.fines.surface_at(w[0], w[1])
-                })
-            })
-            .count(),
-        LabelRule::Silhouette => pile.particles.len(),
-    };
+    let t_masks = labels.seconds + t2.elapsed().as_secs_f64();
 
-    // Heightmap from an orthographic top-down pass.
+    // Heightmap from the orthographic top-down pass.
     stage("heightmap and point cloud");
     let t3 = Instant::now();
-    let hcam = &views.heightmap;
+    let hcam = &plan.views.heightmap;
     let hres = hcam.width;
-    let hp = render_passes(&prepared, hcam);
-    let heights = heightmap::from_top_down_depth(hcam, &hp.depth).map_err(|e| e.to_string())?;
+    let heights = heightmap::from_top_down_depth(hcam, &renders.heightmap.depth)
+        .map_err(|e| e.to_string())?;
     exr_io::write_f32(&dir.join("heightmap.exr"), "Y", hres, hres, &heights)
         .map_err(|e| e.to_string())?;
     heightmap::write_preview(&dir.join("heightmap.png"), hres, hres, &heights)
@@ -565,44 +677,18 @@ pub fn generate_scene(
     output::write_camera_json(&dir.join("heightmap_camera.json"), hcam)
         .map_err(|e| e.to_string())?;
 
-    // Fused point cloud: the top view and an oblique ring.
+    // Fused point cloud: the top view and the oblique ring.
     let mut points_3d = 0;
     if config.outputs.pointcloud {
-        let ring_settings = RenderSettings {
-            spp: config.render.spp.clamp(1, 4),
-            ..settings.clone()
-        };
-        let mut ring_out = Vec::new();
-        for view in &views.ring {
-            let cam = &view.camera;
-            let o = render_setups(
-                &prepared,
-                cam,
-                &setups[..1],
-                &RenderSettings {
-                    seed: view.seed(recipe.render_seed),
-                    ..ring_settings.clone()
-                },
-            )
-            .map_err(|e| format!("render: {e}"))?;
-            output::write_camera_json(&dir.join(format!("camera{}.json", view.role.suffix())), cam)
-                .map_err(|e| e.to_string())?;
-            ring_out.push((cam, o.passes, output::film_to_srgb8(&o.images[0].1, 0.0)));
-        }
-        let mut fused = vec![ViewPasses {
-            camera: top,
-            depth: &passes.depth,
-            ids: &passes.instance,
-            rgb: first_rgb.as_raw(),
-        }];
-        for (cam, p, rgb) in &ring_out {
-            fused.push(ViewPasses {
-                camera: cam,
-                depth: &p.depth,
-                ids: &p.instance,
-                rgb: rgb.as_raw(),
-            });
-        }
+        let fused: Vec<ViewPasses> = std::iter::once(top)
+            .chain(&renders.ring)
+            .map(|r| ViewPasses {
+                camera: &r.view.camera,
+                depth: &r.passes.depth,
+                ids: &r.passes.instance,
+                rgb: &r.rgb,
+            })
+            .collect();
         let cloud = fuse(
             &fused,
             config.annotate.pointcloud_points,
@@ -613,9 +699,105 @@ pub fn generate_scene(
         write_ply(&dir.join("pointcloud.ply"), &cloud).map_err(|e| e.to_string())?;
     }
     let t_labels = t3.elapsed().as_secs_f64();
+
     // Geometry labels: boxes, meshes, tables.
     stage("boxes, meshes, tables");
     let t4 = Instant::now();
+    write_json(&dir.join("boxes3d.json"), &boxes_3d(pile, lib))?;
+    if config.outputs.meshes == "world" {
+        let mdir = dir.join("meshes");
+        std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
+        for p in &pile.particles {
+            let path = mdir.join(format!("particle_{:05}.ply", p.id));
+            ballast_mesh::write(&path, &world_mesh(p, lib)).map_err(|e| e.to_string())?;
+        }
+    }
+    write_psd_csv(&dir.join("psd.csv"), &scene.target, &scene.realised)?;
+    write_morphology_csv(&dir.join("morphology.csv"), pile, lib)?;
+    let grains_path = dir.join("grains.bin");
+    let f = std::fs::File::create(&grains_path).map_err(|e| werr(&grains_path, e))?;
+    pile.grains
+        .write(std::io::BufWriter::new(f))
+        .map_err(|e| werr(&grains_path, e))?;
+    let t_export = t4.elapsed().as_secs_f64();
+
+    let summary = SceneSummary {
+        id: recipe.id.clone(),
+        index: recipe.index,
+        gradation: recipe.gradation.name.clone(),
+        target_fi: scene.target_indices.fi,
+        target_fi_9_5: scene.target_indices.fi_9_5,
+        realised_fi: scene.realised_indices.fi,
+        realised_fi_9_5: scene.realised_indices.fi_9_5,
+        psd_max_deviation: scene.psd_max_deviation.1,
+        particles: pile.particles.len(),
+        labelled_small: labels.labelled_small,
+        instances_3d: labels.instances_3d,
+        label_rule: labels.rule,
+        images: labels.images,
+        instances_2d: labels.instances_2d,
+        frame_images: labels.frame_images,
+        frame_instances_2d: labels.frame_instances_2d,
+        dropped: labels.dropped,
+        points_3d,
+    };
+    // scene.json: the recipe and everything the stages made of it.
+    let particles: Vec<Value> = pile
+        .particles
+        .iter()
+        .map(|p| {
+            let m = lib.shapes[p.shape as usize].morphology.scaled(p.scale);
+            json!({
+                "id": p.id, "shape": p.shape, "size_mm": p.size * 1e3, "mass_kg": p.mass,
+                "translation": p.translation, "rotation": p.rotation, "scale": p.scale,
+                "morphology": m,
+            })
+        })
+        .collect();
+    let mut cameras = json!({ "top": top.view.camera, "heightmap": hcam });
+    if !renders.frames.is_empty() {
+        let frames: Vec<&Camera> = renders.frames.iter().map(|r| &r.view.camera).collect();
+        cameras["frames"] = json!(frames);
+    }
+    let doc = json!({
+        "summary": summary,
+        "recipe": recipe,
+        "pile": {
+            "container": pile.container,
+            "density": pile.density,
+            "coverage": pile.coverage,
+            "mean_top_height_m": pile.mean_top_height,
+            "coarse_settle": pile.coarse_settle,
+            "small_settle": pile.small_settle,
+            "fines": pile.fines,
+            "small_particles": pile.small,
+            "grains": { "count": pile.grains.len(), "file": "grains.bin" },
+        },
+        "particles": particles,
+        "psd": {
+            "target": scene.target,
+            "realised": scene.realised,
+            "target_indices": scene.target_indices,
+            "realised_indices": scene.realised_indices,
+            "max_deviation": { "sieve_mm": scene.psd_max_deviation.0 * 1e3, "points": scene.psd_max_deviation.1 },
+        },
+        "cameras": cameras,
+        // Backends round differently, so a dataset's scenes must all come from one of them.
+        "render": { "accel": renders.accel },
+        "timings": {
+            "pile_s": plan.pile_seconds, "render_s": renders.seconds, "masks_s": t_masks,
+            "heightmap_pointcloud_s": t_labels, "export_s": t_export,
+            "total_s": t0.elapsed().as_secs_f64(), "pile_detail": pile.timings,
+            // Ray counts sit with the timings: their seconds vary run to run.
+            "render_stats": top.stats,
+        },
+    });
+    write_json(&dir.join("scene.json"), &doc)?;
+    Ok(summary)
+}
+
+/// The oriented 3D box of every coarse particle (`boxes3d.json`).
+fn boxes_3d(pile: &ballast_pile::Pile, lib: &Library) -> Value {
     let mut boxes = Vec::new();
     for p in &pile.particles {
         let shape = &lib.shapes[p.shape as usize];
@@ -652,102 +834,7 @@ pub fn generate_scene(
         let size: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]) * p.scale).collect();
         boxes.push(json!({"particle_id": p.id, "center": centre, "axes": axes, "size": size}));
     }
-    write_json(
-        &dir.join("boxes3d.json"),
-        &json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes}),
-    )?;
-    if config.outputs.meshes == "world" {
-        let mdir = dir.join("meshes");
-        std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
-        for (p, wm) in pile.particles.iter().zip(&world) {
-            let path = mdir.join(format!("particle_{:05}.ply", p.id));
-            ballast_mesh::write(&path, wm).map_err(|e| e.to_string())?;
-        }
-    }
-    write_psd_csv(&dir.join("psd.csv"), &scene.target, &scene.realised)?;
-    write_morphology_csv(&dir.join("morphology.csv"), pile, lib)?;
-    let grains_path = dir.join("grains.bin");
-    let f = std::fs::File::create(&grains_path).map_err(|e| werr(&grains_path, e))?;
-    pile.grains
-        .write(std::io::BufWriter::new(f))
-        .map_err(|e| werr(&grains_path, e))?;
-    let t_export = t4.elapsed().as_secs_f64();
-
-    let summary = SceneSummary {
-        id: id.to_string(),
-        index,
-        gradation: gradation.name.clone(),
-        target_fi: scene.target_indices.fi,
-        target_fi_9_5: scene.target_indices.fi_9_5,
-        realised_fi: scene.realised_indices.fi,
-        realised_fi_9_5: scene.realised_indices.fi_9_5,
-        psd_max_deviation: scene.psd_max_deviation.1,
-        particles: pile.particles.len(),
-        labelled_small: match labelling.rule {
-            LabelRule::FinesBurial => pile.small.len(),
-            LabelRule::Silhouette => 0,
-        },
-        instances_3d,
-        label_rule: labelling.rule,
-        images: n_images,
-        instances_2d: n_ann,
-        frame_images: n_frame_images,
-        frame_instances_2d: n_frame_ann,
-        dropped,
-        points_3d,
-    };
-    let particles: Vec<Value> = pile
-        .particles
-        .iter()
-        .map(|p| {
-            let m = lib.shapes[p.shape as usize].morphology.scaled(p.scale);
-            json!({
-                "id": p.id, "shape": p.shape, "size_mm": p.size * 1e3, "mass_kg": p.mass,
-                "translation": p.translation, "rotation": p.rotation, "scale": p.scale,
-                "morphology": m,
-            })
-        })
-        .collect();
-    let mut cameras = json!({ "top": top, "heightmap": hcam });
-    if !views.frames.is_empty() {
-        let frames: Vec<&Camera> = views.frames.iter().map(|v| &v.camera).collect();
-        cameras["frames"] = json!(frames);
-    }
-    let doc = json!({
-        "summary": summary,
-        "recipe": recipe,
-        "pile": {
-            "container": pile.container,
-            "density": pile.density,
-            "coverage": pile.coverage,
-            "mean_top_height_m": pile.mean_top_height,
-            "coarse_settle": pile.coarse_settle,
-            "small_settle": pile.small_settle,
-            "fines": pile.fines,
-            "small_particles": pile.small,
-            "grains": { "count": pile.grains.len(), "file": "grains.bin" },
-        },
-        "particles": particles,
-        "psd": {
-            "target": scene.target,
-            "realised": scene.realised,
-            "target_indices": scene.target_indices,
-            "realised_indices": scene.realised_indices,
-            "max_deviation": { "sieve_mm": scene.psd_max_deviation.0 * 1e3, "points": scene.psd_max_deviation.1 },
-        },
-        "cameras": cameras,
-        // Backends round differently, so a dataset's scenes must all come from one of them.
-        "render": { "accel": prepared.backend().name() },
-        "timings": {
-            "pile_s": t_pile, "render_s": t_render, "masks_s": t_masks,
-            "heightmap_pointcloud_s": t_labels, "export_s": t_export,
-            "total_s": t0.elapsed().as_secs_f64(), "pile_detail": pile.timings,
-            // Ray counts sit with the timings: their seconds vary run to run.
-            "render_stats": out.stats,
-        },
-    });
-    write_json(&dir.join("scene.json"), &doc)?;
-    Ok(summary)
+    json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes})
 }
 
 fn write_psd_csv(path: &Path, target: &Gradation, realised: &Gradation) -> Result<(), String> {
