@@ -28,6 +28,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use crate::config::{Config, LayoutName};
+use crate::document::{Cameras, LibraryRecord, RenderRecord, SceneDocument, Timings};
 use crate::recipe::SceneRecipe;
 use crate::render_scene;
 use crate::views::{scene_views, SceneViews, View};
@@ -157,6 +158,8 @@ pub fn world_mesh(p: &Particle, lib: &Library) -> TriMesh {
 pub struct ScenePlan {
     /// The scene's sampled recipe (looks, lightings, seeds).
     pub recipe: SceneRecipe,
+    /// What the pile was built from (besides the library).
+    pub spec: SceneSpec,
     /// The settled pile with its sampled and realised gradations.
     pub scene: ballast_pile::Scene,
     /// The renderer's input built from the pile.
@@ -264,6 +267,7 @@ pub fn plan_scene(
     };
     Ok(ScenePlan {
         recipe,
+        spec,
         scene,
         render: rs,
         views,
@@ -742,57 +746,38 @@ fn export(
         points_3d,
     };
     // scene.json: the recipe and everything the stages made of it.
-    let particles: Vec<Value> = pile
-        .particles
-        .iter()
-        .map(|p| {
-            let m = lib.shapes[p.shape as usize].morphology.scaled(p.scale);
-            json!({
-                "id": p.id, "shape": p.shape, "size_mm": p.size * 1e3, "mass_kg": p.mass,
-                "translation": p.translation, "rotation": p.rotation, "scale": p.scale,
-                "morphology": m,
-            })
-        })
-        .collect();
-    let mut cameras = json!({ "top": top.view.camera, "heightmap": hcam });
-    if !renders.frames.is_empty() {
-        let frames: Vec<&Camera> = renders.frames.iter().map(|r| &r.view.camera).collect();
-        cameras["frames"] = json!(frames);
-    }
-    let doc = json!({
-        "summary": summary,
-        "recipe": recipe,
-        "pile": {
-            "container": pile.container,
-            "density": pile.density,
-            "coverage": pile.coverage,
-            "mean_top_height_m": pile.mean_top_height,
-            "coarse_settle": pile.coarse_settle,
-            "small_settle": pile.small_settle,
-            "fines": pile.fines,
-            "small_particles": pile.small,
-            "grains": { "count": pile.grains.len(), "file": "grains.bin" },
-        },
-        "particles": particles,
-        "psd": {
-            "target": scene.target,
-            "realised": scene.realised,
-            "target_indices": scene.target_indices,
-            "realised_indices": scene.realised_indices,
-            "max_deviation": { "sieve_mm": scene.psd_max_deviation.0 * 1e3, "points": scene.psd_max_deviation.1 },
-        },
-        "cameras": cameras,
-        // Backends round differently, so a dataset's scenes must all come from one of them.
-        "render": { "accel": renders.accel },
-        "timings": {
-            "pile_s": plan.pile_seconds, "render_s": renders.seconds, "masks_s": t_masks,
-            "heightmap_pointcloud_s": t_labels, "export_s": t_export,
-            "total_s": t0.elapsed().as_secs_f64(), "pile_detail": pile.timings,
-            // Ray counts sit with the timings: their seconds vary run to run.
-            "render_stats": top.stats,
-        },
+    let library = LibraryRecord {
+        source: config.library.source.clone(),
+        shapes: lib.shapes.len(),
+        seed: (config.library.source == "builtin").then_some(config.library.seed),
+    };
+    let mut doc = SceneDocument::of_pile(&plan.spec, scene, lib, library, None)?;
+    doc.summary = Some(summary.clone());
+    doc.recipe = Some(recipe.clone());
+    doc.cameras = Some(Cameras {
+        top: top.view.camera.clone(),
+        heightmap: hcam.clone(),
+        frames: renders
+            .frames
+            .iter()
+            .map(|r| r.view.camera.clone())
+            .collect(),
     });
-    write_json(&dir.join("scene.json"), &doc)?;
+    doc.render = Some(RenderRecord {
+        accel: renders.accel.to_string(),
+    });
+    doc.timings = Timings {
+        pile_s: Some(plan.pile_seconds),
+        render_s: Some(renders.seconds),
+        masks_s: Some(t_masks),
+        heightmap_pointcloud_s: Some(t_labels),
+        export_s: Some(t_export),
+        total_s: Some(t0.elapsed().as_secs_f64()),
+        pile_detail: Some(pile.timings),
+        render_stats: Some(top.stats),
+        library_s: None,
+    };
+    doc.write(&dir.join("scene.json"))?;
     Ok(summary)
 }
 
