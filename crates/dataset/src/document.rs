@@ -315,6 +315,9 @@ pub struct Cameras {
     pub top: Camera,
     /// The orthographic camera of `heightmap.exr`.
     pub heightmap: Camera,
+    /// The camera-path frames (`[render.trajectory]`), in path order; absent without a path.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub frames: Vec<Camera>,
 }
 
 /// Which renderer made a scene's images.

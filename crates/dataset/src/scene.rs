@@ -7,8 +7,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use ballast_annotate::masks::{
-    id_pixel_counts, instance_masks, unburied_fraction, visible_fraction, DropCounts, LabelRule,
-    MaskFilter,
+    id_pixel_counts, instance_masks, unburied_fraction, visible_fraction, DropCounts, InstanceMask,
+    LabelRule, MaskFilter,
 };
 use ballast_annotate::pointcloud::{fuse, write_ply, ViewPasses};
 use ballast_annotate::silhouette::silhouette;
@@ -17,20 +17,21 @@ use ballast_coco::{Annotation, Image, Segmentation};
 use ballast_grading::{Gradation, SIEVES};
 use ballast_mesh::TriMesh;
 use ballast_pile::{build_scene, Particle, SceneSpec};
-use ballast_render::camera::{Camera, Projection};
+use ballast_render::camera::{Camera, ViewRole};
 use ballast_render::light::LightSetup;
-use ballast_render::passes::render_passes;
+use ballast_render::passes::{render_passes, Passes};
 use ballast_render::render::render_setups;
-use ballast_render::{output, PreparedScene, RenderSettings};
+use ballast_render::{output, PreparedScene, RenderSettings, RenderStats};
 use ballast_shapes::morphology::feret_box;
 use ballast_shapes::Library;
 use serde::{Deserialize, Serialize};
-use serde_json::json;
+use serde_json::{json, Value};
 
 use crate::config::{Config, LayoutName};
 use crate::document::{Cameras, LibraryRecord, RenderRecord, SceneDocument, Timings};
 use crate::recipe::SceneRecipe;
 use crate::render_scene;
+use crate::views::{scene_views, SceneViews, View};
 
 /// What the manifest keeps of one scene (also stored in its `scene.json` as `summary`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -63,10 +64,16 @@ pub struct SceneSummary {
     /// Which rule kept or dropped the 2D masks.
     #[serde(default = "default_rule")]
     pub label_rule: LabelRule,
-    /// Images (one per lighting).
+    /// Top-view images (one per lighting).
     pub images: usize,
-    /// Annotated 2D instances over all images.
+    /// Annotated 2D instances over the top-view images.
     pub instances_2d: usize,
+    /// Camera-path frame images (frames x lightings; 0 without a path).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub frame_images: usize,
+    /// Annotated 2D instances over the frame images.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub frame_instances_2d: usize,
     /// Masks dropped per image, by reason.
     pub dropped: DropCounts,
     /// Points in the fused cloud (0 when not written).
@@ -93,33 +100,31 @@ pub struct CocoFragment {
     pub annotations: Vec<Annotation>,
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 fn default_rule() -> LabelRule {
     LabelRule::Silhouette
 }
 
-/// Height of the `paper` layout's camera over the floor centre, m (`--camera_height 0.7`).
-pub const PAPER_CAMERA_HEIGHT_M: f64 = 0.7;
-
-/// Half the field of view's tangent of the `paper` layout's camera: Blender's default lens,
-/// 50 mm on a 36 mm sensor (39.6 degrees), which the runner never changes.
-pub const PAPER_CAMERA_HALF_TAN: f64 = 18.0 / 50.0;
-
-/// The `paper` layout's camera: straight down from [`PAPER_CAMERA_HEIGHT_M`], `res` px square.
-pub fn paper_camera(res: u32) -> Camera {
-    let f = res as f64 / 2.0 / PAPER_CAMERA_HALF_TAN;
-    Camera::look_at(
-        Projection::Pinhole,
-        (res, res),
-        (f, f),
-        [0.0, 0.0, PAPER_CAMERA_HEIGHT_M],
-        [0.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-    )
-}
+pub use crate::views::{PAPER_CAMERA_HALF_TAN, PAPER_CAMERA_HEIGHT_M};
 
 /// Stable COCO image id of lighting `l` of scene `index`.
 pub fn image_id(index: u64, l: usize) -> u64 {
     index * 100 + l as u64 + 1
+}
+
+/// First COCO image id of camera-path frames: above every top-view id
+/// ([`image_id`] of the last of [`crate::config::MAX_SCENES`] scenes is at most 10^8).
+pub const FRAME_IMAGE_ID_BASE: u64 = 1_000_000_000;
+
+/// Stable COCO image id of lighting `l` of camera-path frame `frame` of scene `index`. With
+/// at most [`ballast_render::camera::MAX_FRAMES`] frames and
+/// [`crate::config::MAX_LIGHTINGS`] lightings the ids of two scenes never meet, and the
+/// annotation ids stay below 2^53 (exact in JavaScript and in JSON readers using doubles).
+pub fn frame_image_id(index: u64, frame: u32, l: usize) -> u64 {
+    FRAME_IMAGE_ID_BASE + index * 10_000 + frame as u64 * 100 + l as u64 + 1
 }
 
 /// Stable COCO annotation id: unique over the dataset, identical across runs and shards.
@@ -147,7 +152,7 @@ pub fn world_mesh(p: &Particle, lib: &Library) -> TriMesh {
 }
 
 /// Everything a scene's render needs, before any pixel is traced: the recipe, the settled pile,
-/// the renderer's scene, the top camera, the lightings (named as their images will be) and the
+/// the renderer's scene, every camera, the lightings (named as their images will be) and the
 /// render settings. [`generate_scene`] renders exactly this; benchmarks and `ballast-synth
 /// render` use it to trace the very scenes that `generate` makes.
 pub struct ScenePlan {
@@ -159,26 +164,27 @@ pub struct ScenePlan {
     pub scene: ballast_pile::Scene,
     /// The renderer's input built from the pile.
     pub render: ballast_render::RenderScene,
-    /// The top-down camera of the dataset images.
-    pub top: Camera,
+    /// Every camera of the scene: the top view of the dataset images, the oblique ring, the
+    /// camera-path frames and the heightmap's.
+    pub views: SceneViews,
     /// One light setup per image, with unique names (rgb_<name>.png).
     pub setups: Vec<LightSetup>,
-    /// Samples per pixel and the scene's render seed.
+    /// Samples per pixel and the top view's render seed.
     pub settings: RenderSettings,
     /// Wall seconds spent on the pile stage.
     pub pile_seconds: f64,
 }
 
-/// Samples the recipe, builds and settles the pile and prepares the render of scene `index`.
-pub fn plan_scene(
-    config: &Config,
-    lib: &Library,
-    gradation: &Gradation,
-    index: u64,
-    id: &str,
-) -> Result<ScenePlan, String> {
-    let t0 = Instant::now();
-    let recipe = SceneRecipe::sample(config, index, id, gradation.clone())?;
+impl ScenePlan {
+    /// The top-down camera of the dataset images.
+    pub fn top(&self) -> &Camera {
+        &self.views.top.camera
+    }
+}
+
+/// Plan: the pile's specification for scene `index` from the config and the layout's
+/// defaults (counts, container, physics and fines overrides).
+fn pile_spec(config: &Config, gradation: &Gradation, index: u64) -> SceneSpec {
     let layout = config.pile.layout.pile_layout();
     let mut spec = SceneSpec::new(gradation.clone(), layout, config.seed);
     spec.scene = index;
@@ -225,22 +231,31 @@ pub fn plan_scene(
         .pile
         .fines_displacement_max_wave
         .unwrap_or(f.displacement_max_wave);
+    spec
+}
+
+/// Samples the recipe and the pile's specification (plan), builds and settles the pile
+/// (pile) and prepares the render of scene `index`: its renderer input, every camera, the
+/// lightings and the settings.
+pub fn plan_scene(
+    config: &Config,
+    lib: &Library,
+    gradation: &Gradation,
+    index: u64,
+    id: &str,
+) -> Result<ScenePlan, String> {
+    let t0 = Instant::now();
+    let recipe = SceneRecipe::sample(config, index, id, gradation.clone())?;
+    let spec = pile_spec(config, gradation, index);
     let scene = build_scene(lib, &spec).map_err(|e| format!("pile: {e}"))?;
     let pile_seconds = t0.elapsed().as_secs_f64();
     let label_small = config.pile.layout == LayoutName::Paper;
     let rs = render_scene::build(&scene.pile, lib, &recipe, label_small);
-    let res = config.render.resolution;
-    let top = match (config.render.camera.as_str(), config.pile.layout) {
-        ("orthographic", _) => {
-            Camera::top_down_orthographic(&rs.container, res, res, rs.container.wall_height as f64)
-        }
-        (_, LayoutName::Paper) => paper_camera(res),
-        _ => Camera::top_down_pinhole(&rs.container, res, res, 40.0),
-    };
+    let views = scene_views(config, &rs.container);
     let setups = LightSetup::build_all(&recipe.lightings).map_err(|e| format!("lighting: {e}"))?;
     let settings = RenderSettings {
         spp: config.render.spp,
-        seed: ballast_render::job::view_seed(recipe.render_seed, 0),
+        seed: views.top.seed(recipe.render_seed),
         adaptive: config
             .render
             .noise_threshold
@@ -255,144 +270,252 @@ pub fn plan_scene(
         spec,
         scene,
         render: rs,
-        top,
+        views,
         setups,
         settings,
         pile_seconds,
     })
 }
 
-/// Generates scene `index` (`id`) into `dir`, calling `stage` with the name of each stage as
-/// it starts (for progress display).
-pub fn generate_scene(
-    config: &Config,
-    lib: &Library,
-    gradation: &Gradation,
-    index: u64,
-    id: &str,
-    dir: &Path,
-    stage: &dyn Fn(&str),
-) -> Result<SceneSummary, String> {
-    let t0 = Instant::now();
-    stage("pile");
-    let plan = plan_scene(config, lib, gradation, index, id)?;
-    let t_pile = plan.pile_seconds;
-    let ScenePlan {
-        recipe,
-        spec,
-        scene,
-        render: rs,
-        top,
+/// One rendered view as the later stages read it (its files are already written).
+struct RenderedView {
+    view: View,
+    /// Exact instance id, depth and normal passes.
+    passes: Passes,
+    /// The first lighting's image, 8-bit sRGB, row-major RGB (overlay, point-cloud colours).
+    rgb: Vec<u8>,
+    /// Render counters.
+    stats: RenderStats,
+}
+
+/// What the render stage hands on: every view's passes (films are dropped once written, so a
+/// long camera path holds passes only), the image names and the backend that traced them.
+struct Renders {
+    top: RenderedView,
+    /// The camera-path frames, in path order.
+    frames: Vec<RenderedView>,
+    /// The oblique ring (empty without a point cloud).
+    ring: Vec<RenderedView>,
+    /// The heightmap camera's passes (depth only is read).
+    heightmap: Passes,
+    /// Image names, one per lighting (`rgb_<name>.png`).
+    lightings: Vec<String>,
+    /// The ray-tracing backend (backends round differently).
+    accel: &'static str,
+    /// The GPU adapter and driver, when a GPU traced the images.
+    device: Option<ballast_render::DeviceInfo>,
+    seconds: f64,
+}
+
+/// Renders `view` under `setups` with its own sampler stream and writes what the view
+/// writes, with its file suffix: images, passes and camera for annotated views, the camera
+/// alone for ring views (they feed the point cloud only).
+fn render_view(
+    prepared: &PreparedScene,
+    view: &View,
+    setups: &[LightSetup],
+    settings: &RenderSettings,
+    (plan, config, dir): (&ScenePlan, &Config, &Path),
+) -> Result<RenderedView, String> {
+    let out = render_setups(
+        prepared,
+        &view.camera,
         setups,
-        settings,
-        ..
-    } = plan;
-    let pile = &scene.pile;
-    let res = config.render.resolution;
-
-    // Render: top view under every lighting, plus exact passes.
-    stage("render");
-    let t1 = Instant::now();
-    let prepared = PreparedScene::build(&rs).map_err(|e| format!("render: {e}"))?;
-    let out =
-        render_setups(&prepared, &top, &setups, &settings).map_err(|e| format!("render: {e}"))?;
-    let photos = crate::photo::photos_of(&recipe, out.images.len());
-    output::write_all_photo(&out, &top, dir, "", config.outputs.rgb_exr, &photos)
-        .map_err(|e| e.to_string())?;
-    if !config.outputs.normal_exr {
-        let _ = std::fs::remove_file(dir.join("normal.exr"));
-    }
-    let t_render = t1.elapsed().as_secs_f64();
-
-    // Masks and COCO.
-    stage("masks");
-    let t2 = Instant::now();
-    let passes = &out.passes;
-    let masks =
-        instance_masks(&passes.instance, passes.width, passes.height).map_err(|e| e.to_string())?;
-    let filter = MaskFilter {
-        min_pixels: config.annotate.min_pixels,
-        min_visible_fraction: config.annotate.min_visible_fraction,
-        min_largest_piece_share: config.annotate.min_largest_piece_share,
-    };
-    let rule = if config.pile.layout == LayoutName::Paper {
-        LabelRule::FinesBurial
-    } else {
-        LabelRule::Silhouette
-    };
-    let labelled: Vec<&Particle> = match rule {
-        LabelRule::FinesBurial => pile.particles.iter().chain(&pile.small).collect(),
-        LabelRule::Silhouette => pile.particles.iter().collect(),
-    };
-    let by_id: BTreeMap<u32, &Particle> = labelled.iter().map(|p| (p.id, *p)).collect();
-    let world: Vec<TriMesh> = pile.particles.iter().map(|p| world_mesh(p, lib)).collect();
-    let without_fines = match rule {
-        LabelRule::FinesBurial => {
-            let bare = render_scene::without_fines(&rs, &pile.fines);
-            let bare = PreparedScene::build(&bare).map_err(|e| format!("render: {e}"))?;
-            id_pixel_counts(&render_passes(&bare, &top).instance)
+        &RenderSettings {
+            seed: view.seed(plan.recipe.render_seed),
+            ..settings.clone()
+        },
+    )
+    .map_err(|e| format!("render: {e}"))?;
+    let suffix = view.role.suffix();
+    match view.role {
+        ViewRole::Top | ViewRole::Frame(_) => {
+            let photos = crate::photo::photos_of(&plan.recipe, out.images.len());
+            output::write_all_photo(
+                &out,
+                &view.camera,
+                dir,
+                &suffix,
+                config.outputs.rgb_exr,
+                &photos,
+            )
+            .map_err(|e| e.to_string())?;
+            if !config.outputs.normal_exr {
+                let _ = std::fs::remove_file(dir.join(format!("normal{suffix}.exr")));
+            }
         }
-        LabelRule::Silhouette => BTreeMap::new(),
+        ViewRole::Ring(_) => {
+            output::write_camera_json(&dir.join(format!("camera{suffix}.json")), &view.camera)
+                .map_err(|e| e.to_string())?
+        }
+    }
+    Ok(RenderedView {
+        view: view.clone(),
+        rgb: output::film_to_srgb8(&out.images[0].1, 0.0).into_raw(),
+        passes: out.passes,
+        stats: out.stats,
+    })
+}
+
+/// Render views: the top view and every camera-path frame under every lighting, the
+/// oblique ring under the first lighting at low spp, and the heightmap's passes.
+fn render_views(plan: &ScenePlan, config: &Config, dir: &Path) -> Result<Renders, String> {
+    let t = Instant::now();
+    let prepared = PreparedScene::build(&plan.render).map_err(|e| format!("render: {e}"))?;
+    let ctx = (plan, config, dir);
+    let all = &plan.setups[..];
+    let top = render_view(&prepared, &plan.views.top, all, &plan.settings, ctx)?;
+    let frames = plan
+        .views
+        .frames
+        .iter()
+        .map(|v| render_view(&prepared, v, all, &plan.settings, ctx))
+        .collect::<Result<Vec<_>, _>>()?;
+    let ring_settings = RenderSettings {
+        spp: config.render.spp.clamp(1, 4),
+        ..plan.settings.clone()
     };
-    let mut dropped = DropCounts::default();
-    let mut kept = Vec::new();
-    for m in &masks {
-        let Some(p) = by_id.get(&m.id) else {
-            return Err(format!(
-                "id pass holds particle {} that the pile does not have",
-                m.id
-            ));
+    let ring = plan
+        .views
+        .ring
+        .iter()
+        .map(|v| render_view(&prepared, v, &all[..1], &ring_settings, ctx))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Renders {
+        lightings: plan.setups.iter().map(|s| s.name.clone()).collect(),
+        heightmap: render_passes(&prepared, &plan.views.heightmap),
+        accel: prepared.backend().name(),
+        device: prepared.device(),
+        top,
+        frames,
+        ring,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Which particles carry labels in a scene and how each view's masks are judged.
+struct Labelling<'a> {
+    rule: LabelRule,
+    /// The labelled particles by id.
+    by_id: BTreeMap<u32, &'a Particle>,
+    /// World meshes of the coarse particles, in id order (silhouettes).
+    world: Vec<TriMesh>,
+    /// The scene without its fines surface (the burial rule's second label render).
+    bare: Option<PreparedScene>,
+    filter: MaskFilter,
+}
+
+/// The kept masks of one view (with their particle and visible fraction) and what was dropped.
+struct ViewLabels<'a> {
+    kept: Vec<(InstanceMask, &'a Particle, f64)>,
+    dropped: DropCounts,
+}
+
+impl<'a> Labelling<'a> {
+    fn new(config: &Config, plan: &'a ScenePlan, lib: &Library) -> Result<Self, String> {
+        let pile = &plan.scene.pile;
+        let rule = if config.pile.layout == LayoutName::Paper {
+            LabelRule::FinesBurial
+        } else {
+            LabelRule::Silhouette
         };
-        let (verdict, vf) = match rule {
+        let labelled: Vec<&Particle> = match rule {
+            LabelRule::FinesBurial => pile.particles.iter().chain(&pile.small).collect(),
+            LabelRule::Silhouette => pile.particles.iter().collect(),
+        };
+        let bare = match rule {
             LabelRule::FinesBurial => {
-                let bare = without_fines.get(&m.id).copied().unwrap_or(0);
-                (
-                    filter.judge_burial(m, bare),
-                    unburied_fraction(m.pixels, bare),
-                )
+                let bare = render_scene::without_fines(&plan.render, &pile.fines);
+                Some(PreparedScene::build(&bare).map_err(|e| format!("render: {e}"))?)
             }
-            LabelRule::Silhouette => {
-                let wm = &world[(p.id - 1) as usize];
-                let sil = silhouette(&top, &wm.vertices, &wm.triangles).pixels();
-                (filter.judge(m, sil), visible_fraction(m.pixels, sil))
-            }
+            LabelRule::Silhouette => None,
         };
-        match verdict {
-            Some(r) => dropped.add(r),
-            None => kept.push((m, *p, vf)),
-        }
+        Ok(Labelling {
+            rule,
+            by_id: labelled.iter().map(|p| (p.id, *p)).collect(),
+            world: pile.particles.iter().map(|p| world_mesh(p, lib)).collect(),
+            bare,
+            filter: MaskFilter {
+                min_pixels: config.annotate.min_pixels,
+                min_visible_fraction: config.annotate.min_visible_fraction,
+                min_largest_piece_share: config.annotate.min_largest_piece_share,
+            },
+        })
     }
-    let instances_3d = match rule {
-        LabelRule::FinesBurial => labelled
-            .iter()
-            .filter(|p| {
-                let m = &lib.shapes[p.shape as usize].mesh;
-                m.vertices.iter().any(|&v| {
-                    let w = p.to_world(v);
-                    w[2] > pile.fines.surface_at(w[0], w[1])
-                })
-            })
-            .count(),
-        LabelRule::Silhouette => pile.particles.len(),
-    };
+
+    /// The masks of the id pass `passes` seen from `camera`, judged by the scene's rule.
+    fn annotate(&self, camera: &Camera, passes: &Passes) -> Result<ViewLabels<'a>, String> {
+        let masks = instance_masks(&passes.instance, passes.width, passes.height)
+            .map_err(|e| e.to_string())?;
+        let without_fines = match &self.bare {
+            Some(bare) => id_pixel_counts(&render_passes(bare, camera).instance),
+            None => BTreeMap::new(),
+        };
+        let mut dropped = DropCounts::default();
+        let mut kept = Vec::new();
+        for m in masks {
+            let Some(p) = self.by_id.get(&m.id).copied() else {
+                return Err(format!(
+                    "id pass holds particle {} that the pile does not have",
+                    m.id
+                ));
+            };
+            let (verdict, vf) = match self.rule {
+                LabelRule::FinesBurial => {
+                    let bare = without_fines.get(&m.id).copied().unwrap_or(0);
+                    (
+                        self.filter.judge_burial(&m, bare),
+                        unburied_fraction(m.pixels, bare),
+                    )
+                }
+                LabelRule::Silhouette => {
+                    let wm = &self.world[(p.id - 1) as usize];
+                    let sil = silhouette(camera, &wm.vertices, &wm.triangles).pixels();
+                    (self.filter.judge(&m, sil), visible_fraction(m.pixels, sil))
+                }
+            };
+            match verdict {
+                Some(r) => dropped.add(r),
+                None => kept.push((m, p, vf)),
+            }
+        }
+        Ok(ViewLabels { kept, dropped })
+    }
+}
+
+/// The COCO images (one per lighting) of an annotated view and their annotations.
+fn coco_entries(
+    recipe: &SceneRecipe,
+    view: &View,
+    lightings: &[String],
+    labels: &ViewLabels,
+) -> (Vec<Image>, Vec<Annotation>) {
+    let (index, id) = (recipe.index, recipe.id.as_str());
     let mut images = Vec::new();
     let mut annotations = Vec::new();
-    for (l, (name, _)) in out.images.iter().enumerate() {
-        let iid = image_id(index, l);
+    let suffix = view.role.suffix();
+    for (l, name) in lightings.iter().enumerate() {
         let mut extra = serde_json::Map::new();
         extra.insert("scene".into(), json!(id));
         extra.insert("lighting".into(), json!(name));
-        extra.insert("gradation".into(), json!(gradation.name));
+        extra.insert("gradation".into(), json!(recipe.gradation.name));
+        let iid = match view.role {
+            ViewRole::Frame(k) => {
+                extra.insert("frame".into(), json!(k));
+                frame_image_id(index, k, l)
+            }
+            ViewRole::Top | ViewRole::Ring(_) => image_id(index, l),
+        };
         images.push(Image {
             id: iid,
             // Relative to the dataset folder, the image root of `coco/annotations.json`
             // (ballast_coco::paths::image_root): no `..` for tools that refuse it.
-            file_name: format!("scenes/{id}/rgb_{name}.png"),
-            width: res,
-            height: res,
+            file_name: format!("scenes/{id}/rgb_{name}{suffix}.png"),
+            width: view.camera.width,
+            height: view.camera.height,
             extra,
         });
-        for (m, p, vf) in &kept {
+        for (m, p, vf) in &labels.kept {
             let mut extra = serde_json::Map::new();
             extra.insert("particle_id".into(), json!(p.id));
             extra.insert("scene".into(), json!(id));
@@ -411,88 +534,170 @@ pub fn generate_scene(
             });
         }
     }
-    let n_images = images.len();
-    let n_ann = annotations.len();
-    write_json(
-        &dir.join("coco.json"),
-        &CocoFragment {
-            images,
-            annotations,
-        },
-    )?;
-    let first_rgb = output::film_to_srgb8(&out.images[0].1, 0.0);
+    (images, annotations)
+}
+
+/// What the annotate stage hands on: the scene's COCO fragment and its counts.
+struct Annotations {
+    coco: CocoFragment,
+    rule: LabelRule,
+    /// Small particles labelled like the coarse ones.
+    labelled_small: usize,
+    /// Labelled particles with some part above the fines (see [`SceneSummary::instances_3d`]).
+    instances_3d: usize,
+    /// Top-view images and their annotations.
+    images: usize,
+    instances_2d: usize,
+    /// Frame images and their annotations.
+    frame_images: usize,
+    frame_instances_2d: usize,
+    /// Masks the top view dropped, by reason.
+    dropped: DropCounts,
+    seconds: f64,
+}
+
+/// Annotate: masks of every annotated view (the top view, then the frames), judged by the
+/// layout's label rule from that view's camera, as COCO images and annotations.
+fn annotate(
+    plan: &ScenePlan,
+    renders: &Renders,
+    config: &Config,
+    lib: &Library,
+) -> Result<Annotations, String> {
+    let t = Instant::now();
+    let pile = &plan.scene.pile;
+    let labelling = Labelling::new(config, plan, lib)?;
+    let mut coco = CocoFragment {
+        images: Vec::new(),
+        annotations: Vec::new(),
+    };
+    let (mut images, mut instances_2d, mut frame_images, mut frame_instances_2d) = (0, 0, 0, 0);
+    let mut dropped = DropCounts::default();
+    for r in std::iter::once(&renders.top).chain(&renders.frames) {
+        let labels = labelling.annotate(&r.view.camera, &r.passes)?;
+        let (i, a) = coco_entries(&plan.recipe, &r.view, &renders.lightings, &labels);
+        match r.view.role {
+            ViewRole::Frame(_) => {
+                frame_images += i.len();
+                frame_instances_2d += a.len();
+            }
+            ViewRole::Top | ViewRole::Ring(_) => {
+                images += i.len();
+                instances_2d += a.len();
+                dropped = labels.dropped;
+            }
+        }
+        coco.images.extend(i);
+        coco.annotations.extend(a);
+    }
+    let (labelled_small, instances_3d) = match labelling.rule {
+        LabelRule::FinesBurial => (
+            pile.small.len(),
+            labelling
+                .by_id
+                .values()
+                .filter(|p| {
+                    let m = &lib.shapes[p.shape as usize].mesh;
+                    m.vertices.iter().any(|&v| {
+                        let w = p.to_world(v);
+                        w[2] > pile.fines.surface_at(w[0], w[1])
+                    })
+                })
+                .count(),
+        ),
+        LabelRule::Silhouette => (0, pile.particles.len()),
+    };
+    Ok(Annotations {
+        coco,
+        rule: labelling.rule,
+        labelled_small,
+        instances_3d,
+        images,
+        instances_2d,
+        frame_images,
+        frame_instances_2d,
+        dropped,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Generates scene `index` (`id`) into `dir`, calling `stage` with the name of each stage as
+/// it starts (for progress display): plan and pile, render views, annotate, export.
+pub fn generate_scene(
+    config: &Config,
+    lib: &Library,
+    gradation: &Gradation,
+    index: u64,
+    id: &str,
+    dir: &Path,
+    stage: &dyn Fn(&str),
+) -> Result<SceneSummary, String> {
+    let t0 = Instant::now();
+    stage("pile");
+    let plan = plan_scene(config, lib, gradation, index, id)?;
+    stage("render");
+    let renders = render_views(&plan, config, dir)?;
+    stage("masks");
+    let labels = annotate(&plan, &renders, config, lib)?;
+    export(&plan, &renders, &labels, config, lib, dir, stage, t0)
+}
+
+/// Export: every file of the scene folder but the renders (written by their views): COCO
+/// fragment, overlay, heightmap, point cloud, boxes, meshes, tables, grains and scene.json.
+#[allow(clippy::too_many_arguments)]
+fn export(
+    plan: &ScenePlan,
+    renders: &Renders,
+    labels: &Annotations,
+    config: &Config,
+    lib: &Library,
+    dir: &Path,
+    stage: &dyn Fn(&str),
+    t0: Instant,
+) -> Result<SceneSummary, String> {
+    let (recipe, scene) = (&plan.recipe, &plan.scene);
+    let pile = &scene.pile;
+    let top = &renders.top;
+    let t2 = Instant::now();
+    write_json(&dir.join("coco.json"), &labels.coco)?;
     overlay::write_overlay(
         &dir.join("overlay.png"),
-        first_rgb.as_raw(),
-        &passes.instance,
-        res,
-        res,
+        &top.rgb,
+        &top.passes.instance,
+        top.view.camera.width,
+        top.view.camera.height,
     )
     .map_err(|e| e.to_string())?;
-    let t_masks = t2.elapsed().as_secs_f64();
+    let t_masks = labels.seconds + t2.elapsed().as_secs_f64();
 
-    // Heightmap from an orthographic top-down pass.
+    // Heightmap from the orthographic top-down pass.
     stage("heightmap and point cloud");
     let t3 = Instant::now();
-    let hres = config.annotate.heightmap_resolution;
-    let hcam =
-        Camera::top_down_orthographic(&rs.container, hres, hres, rs.container.wall_height as f64);
-    let hp = render_passes(&prepared, &hcam);
-    let heights = heightmap::from_top_down_depth(&hcam, &hp.depth).map_err(|e| e.to_string())?;
+    let hcam = &plan.views.heightmap;
+    let hres = hcam.width;
+    let heights = heightmap::from_top_down_depth(hcam, &renders.heightmap.depth)
+        .map_err(|e| e.to_string())?;
     exr_io::write_f32(&dir.join("heightmap.exr"), "Y", hres, hres, &heights)
         .map_err(|e| e.to_string())?;
     heightmap::write_preview(&dir.join("heightmap.png"), hres, hres, &heights)
         .map_err(|e| e.to_string())?;
-    output::write_camera_json(&dir.join("heightmap_camera.json"), &hcam)
+    output::write_camera_json(&dir.join("heightmap_camera.json"), hcam)
         .map_err(|e| e.to_string())?;
 
-    // Fused point cloud: the top view and an oblique ring.
+    // Fused point cloud: the top view and the oblique ring.
     let mut points_3d = 0;
     if config.outputs.pointcloud {
-        let ring = Camera::oblique_ring(
-            &rs.container,
-            config.annotate.oblique_views,
-            config.annotate.oblique_resolution,
-            config.annotate.oblique_resolution,
-            45.0,
-            40.0,
-        );
-        let ring_settings = RenderSettings {
-            spp: config.render.spp.clamp(1, 4),
-            ..settings.clone()
-        };
-        let mut ring_out = Vec::new();
-        for (v, cam) in ring.iter().enumerate() {
-            let o = render_setups(
-                &prepared,
-                cam,
-                &setups[..1],
-                &RenderSettings {
-                    seed: settings.seed ^ (v as u64 + 1),
-                    ..ring_settings.clone()
-                },
-            )
-            .map_err(|e| format!("render: {e}"))?;
-            output::write_camera_json(&dir.join(format!("camera_view{}.json", v + 1)), cam)
-                .map_err(|e| e.to_string())?;
-            ring_out.push((cam, o.passes, output::film_to_srgb8(&o.images[0].1, 0.0)));
-        }
-        let mut views = vec![ViewPasses {
-            camera: &top,
-            depth: &passes.depth,
-            ids: &passes.instance,
-            rgb: first_rgb.as_raw(),
-        }];
-        for (cam, p, rgb) in &ring_out {
-            views.push(ViewPasses {
-                camera: cam,
-                depth: &p.depth,
-                ids: &p.instance,
-                rgb: rgb.as_raw(),
-            });
-        }
+        let fused: Vec<ViewPasses> = std::iter::once(top)
+            .chain(&renders.ring)
+            .map(|r| ViewPasses {
+                camera: &r.view.camera,
+                depth: &r.passes.depth,
+                ids: &r.passes.instance,
+                rgb: &r.rgb,
+            })
+            .collect();
         let cloud = fuse(
-            &views,
+            &fused,
             config.annotate.pointcloud_points,
             recipe.render_seed,
         )
@@ -505,6 +710,84 @@ pub fn generate_scene(
     // Geometry labels: boxes, meshes, tables.
     stage("boxes, meshes, tables");
     let t4 = Instant::now();
+    write_json(&dir.join("boxes3d.json"), &boxes_3d(pile, lib))?;
+    if config.outputs.meshes == "world" {
+        let mdir = dir.join("meshes");
+        std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
+        for p in &pile.particles {
+            let path = mdir.join(format!("particle_{:05}.ply", p.id));
+            ballast_mesh::write(&path, &world_mesh(p, lib)).map_err(|e| e.to_string())?;
+        }
+    }
+    write_psd_csv(&dir.join("psd.csv"), &scene.target, &scene.realised)?;
+    write_morphology_csv(&dir.join("morphology.csv"), pile, lib)?;
+    let grains_path = dir.join("grains.bin");
+    let f = std::fs::File::create(&grains_path).map_err(|e| werr(&grains_path, e))?;
+    pile.grains
+        .write(std::io::BufWriter::new(f))
+        .map_err(|e| werr(&grains_path, e))?;
+    let t_export = t4.elapsed().as_secs_f64();
+
+    let summary = SceneSummary {
+        id: recipe.id.clone(),
+        index: recipe.index,
+        gradation: recipe.gradation.name.clone(),
+        target_fi: scene.target_indices.fi,
+        target_fi_9_5: scene.target_indices.fi_9_5,
+        realised_fi: scene.realised_indices.fi,
+        realised_fi_9_5: scene.realised_indices.fi_9_5,
+        psd_max_deviation: scene.psd_max_deviation.1,
+        particles: pile.particles.len(),
+        labelled_small: labels.labelled_small,
+        instances_3d: labels.instances_3d,
+        label_rule: labels.rule,
+        images: labels.images,
+        instances_2d: labels.instances_2d,
+        frame_images: labels.frame_images,
+        frame_instances_2d: labels.frame_instances_2d,
+        dropped: labels.dropped,
+        points_3d,
+    };
+    // scene.json: the recipe and everything the stages made of it.
+    let library = LibraryRecord {
+        source: config.library.source.clone(),
+        shapes: lib.shapes.len(),
+        seed: (config.library.source == "builtin").then_some(config.library.seed),
+    };
+    let mut doc = SceneDocument::of_pile(&plan.spec, scene, lib, library, None)?;
+    doc.summary = Some(summary.clone());
+    doc.recipe = Some(recipe.clone());
+    doc.cameras = Some(Cameras {
+        top: top.view.camera.clone(),
+        heightmap: hcam.clone(),
+        frames: renders
+            .frames
+            .iter()
+            .map(|r| r.view.camera.clone())
+            .collect(),
+    });
+    doc.render = Some(RenderRecord {
+        accel: renders.accel.to_string(),
+        // A GPU's bytes are reproducible only on the same adapter and driver: record them.
+        device: renders.device.clone(),
+    });
+    doc.timings = Timings {
+        pile_s: Some(plan.pile_seconds),
+        render_s: Some(renders.seconds),
+        masks_s: Some(t_masks),
+        heightmap_pointcloud_s: Some(t_labels),
+        export_s: Some(t_export),
+        total_s: Some(t0.elapsed().as_secs_f64()),
+        pile_detail: Some(pile.timings),
+        render_stats: Some(top.stats),
+        library_s: None,
+    };
+    doc.write(&dir.join("scene.json"))?;
+    Ok(summary)
+}
+
+/// The oriented 3D box of every coarse particle (`boxes3d.json`).
+fn boxes_3d(pile: &ballast_pile::Pile, lib: &Library) -> Value {
     let mut boxes = Vec::new();
     for p in &pile.particles {
         let shape = &lib.shapes[p.shape as usize];
@@ -541,75 +824,7 @@ pub fn generate_scene(
         let size: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]) * p.scale).collect();
         boxes.push(json!({"particle_id": p.id, "center": centre, "axes": axes, "size": size}));
     }
-    write_json(
-        &dir.join("boxes3d.json"),
-        &json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes}),
-    )?;
-    if config.outputs.meshes == "world" {
-        let mdir = dir.join("meshes");
-        std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
-        for (p, wm) in pile.particles.iter().zip(&world) {
-            let path = mdir.join(format!("particle_{:05}.ply", p.id));
-            ballast_mesh::write(&path, wm).map_err(|e| e.to_string())?;
-        }
-    }
-    write_psd_csv(&dir.join("psd.csv"), &scene.target, &scene.realised)?;
-    write_morphology_csv(&dir.join("morphology.csv"), pile, lib)?;
-    let grains_path = dir.join("grains.bin");
-    let f = std::fs::File::create(&grains_path).map_err(|e| werr(&grains_path, e))?;
-    pile.grains
-        .write(std::io::BufWriter::new(f))
-        .map_err(|e| werr(&grains_path, e))?;
-    let t_export = t4.elapsed().as_secs_f64();
-
-    let summary = SceneSummary {
-        id: id.to_string(),
-        index,
-        gradation: gradation.name.clone(),
-        target_fi: scene.target_indices.fi,
-        target_fi_9_5: scene.target_indices.fi_9_5,
-        realised_fi: scene.realised_indices.fi,
-        realised_fi_9_5: scene.realised_indices.fi_9_5,
-        psd_max_deviation: scene.psd_max_deviation.1,
-        particles: pile.particles.len(),
-        labelled_small: labelled.len() - pile.particles.len(),
-        instances_3d,
-        label_rule: rule,
-        images: n_images,
-        instances_2d: n_ann,
-        dropped,
-        points_3d,
-    };
-    let library = LibraryRecord {
-        source: config.library.source.clone(),
-        shapes: lib.shapes.len(),
-        seed: (config.library.source == "builtin").then_some(config.library.seed),
-    };
-    let mut doc = SceneDocument::of_pile(&spec, &scene, lib, library, None)?;
-    doc.summary = Some(summary.clone());
-    doc.recipe = Some(recipe);
-    doc.cameras = Some(Cameras {
-        top,
-        heightmap: hcam,
-    });
-    doc.render = Some(RenderRecord {
-        accel: prepared.backend().name().to_string(),
-        // A GPU's bytes are reproducible only on the same adapter and driver: record them.
-        device: prepared.device(),
-    });
-    doc.timings = Timings {
-        pile_s: Some(t_pile),
-        render_s: Some(t_render),
-        masks_s: Some(t_masks),
-        heightmap_pointcloud_s: Some(t_labels),
-        export_s: Some(t_export),
-        total_s: Some(t0.elapsed().as_secs_f64()),
-        pile_detail: Some(pile.timings),
-        render_stats: Some(out.stats),
-        library_s: None,
-    };
-    doc.write(&dir.join("scene.json"))?;
-    Ok(summary)
+    json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes})
 }
 
 fn write_psd_csv(path: &Path, target: &Gradation, realised: &Gradation) -> Result<(), String> {
