@@ -134,15 +134,8 @@ pub struct FinesSurface {
     pub target_solid_volume: f64,
     /// Void under the surface outside every particle, V_hf, m^3.
     pub void_volume: f64,
-    /// Solid volume of the surface material that belongs to the sample, m^3: (1 - n) V_hf
-    /// less [`FinesSurface::base_fill_volume`].
+    /// Solid volume of the surface material, (1 - n) V_hf, m^3.
     pub solid_volume: f64,
-    /// Solid volume of the surface material below the configured lowest fines level that the
-    /// balance did not ask for (`FinesConfig::min_level_over_base`), m^3: drawn like the rest
-    /// of the fines, but a base outside the sample, like the terrain, so not in its PSD. The
-    /// drawn surface holds `solid_volume + base_fill_volume`.
-    #[serde(default)]
-    pub base_fill_volume: f64,
     /// Solid volume of the small particles, m^3.
     pub small_volume: f64,
     /// Solid volume of the grains, m^3.
@@ -348,11 +341,6 @@ pub(crate) fn build_fines(
     let base_at = |x: f64, y: f64| terrain.as_ref().map_or(0.0, |t| t.at(x, y));
     let v_f = target.mass / cfg.density;
     let (h0, _) = solve_height(&coarse_cols, &disp, &base, fc.porosity, v_f, cfg)?;
-    // The terrain's highest point is its peak height by construction (terrain.rs).
-    let min_level = fc
-        .min_level_over_base
-        .map_or(f64::NEG_INFINITY, |m| cfg.terrain_height + m);
-    let h0 = h0.max(min_level);
     let fines_s1 = t0.elapsed().as_secs_f64();
 
     // Small particles (2.54-9.5 mm, uniform sizes) dropped on the surface.
@@ -517,10 +505,6 @@ pub(crate) fn build_fines(
         )?;
         h = hh;
         void = vv;
-        if h < min_level {
-            h = min_level;
-            void = void_volume(&all_cols, &disp, &base, h);
-        }
         // Grains are fines of their own sizes: never more than the gradation holds between
         // their smallest and largest size (so the PSD still holds), nor half the fines left.
         let budget = (0.5 * (v_f - v_small).max(0.0)).min(grain_band);
@@ -534,15 +518,8 @@ pub(crate) fn build_fines(
             break;
         }
     }
-    // Final balance from the final height and grains; what the lowest level adds beyond it is
-    // base fill.
-    let drawn = (1.0 - fc.porosity) * void;
-    let base_fill = if h <= min_level {
-        (drawn - (v_f - v_small - v_grain).max(0.0)).max(0.0)
-    } else {
-        0.0
-    };
-    let solid = drawn - base_fill;
+    // Final balance from the final height and grains.
+    let solid = (1.0 - fc.porosity) * void;
     let n = all_cols.nx * all_cols.ny;
     let exposed = (0..n)
         .filter(|&k| all_cols.top(k) <= (h + disp[k]).max(base[k]))
@@ -563,7 +540,6 @@ pub(crate) fn build_fines(
         target_solid_volume: v_f,
         void_volume: void,
         solid_volume: solid,
-        base_fill_volume: base_fill,
         small_volume: v_small,
         grain_volume: v_grain,
         exposed_fraction: exposed,

@@ -222,14 +222,6 @@ pub struct FinesConfig {
     /// `--top_fine_max_d`), not the sieve size.
     #[serde(default)]
     pub small_size_is_deq: bool,
-    /// Lowest mean level of the fines over the highest point of the base (the terrain's peak,
-    /// or the floor), m; `None`: the volume balance alone sets it. The published runner starts
-    /// its height search at the base landscape's highest vertex plus half its displacement
-    /// strength, so its fines never lie lower than that whatever the PSD asks for. Fines the
-    /// floor adds beyond the balance are base fill ([`FinesSurface::base_fill_volume`]): drawn,
-    /// but outside the sample and its PSD, like the terrain.
-    #[serde(default)]
-    pub min_level_over_base: Option<f64>,
 }
 
 fn default_max_wave() -> u32 {
@@ -251,7 +243,6 @@ impl Default for FinesConfig {
             max_grains: 10_000_000,
             small_sink: 0.0,
             small_size_is_deq: false,
-            min_level_over_base: None,
         }
     }
 }
@@ -318,12 +309,8 @@ impl PileConfig {
             max_steps: 4000,
             fines: match layout {
                 // The runner's fill rate (`--fine_density 0.74`), top particles up to exactly
-                // 3/8 in., sunk 0.2 in., its hair-system grain density per real m^2, and its
-                // lowest fines level: the base landscape's top (laid 0.001 x scene = 0.5 mm
-                // real over the floor) plus half the displacement strength (`--disp_scale` 0.1
-                // x scene scale 0.5 = 25 mm real peak to peak, so 12.5 mm).
+                // 3/8 in., sunk 0.2 in., and its hair-system grain density per real m^2.
                 Layout::Paper => FinesConfig {
-                    min_level_over_base: Some(0.013),
                     porosity: 0.26,
                     small_size: (0.00254, 0.0095),
                     small_size_is_deq: true,
@@ -451,16 +438,6 @@ impl PileConfig {
         }
         nonneg("fines.grain_density", f.grain_density)?;
         nonneg("fines.small_sink", f.small_sink)?;
-        if let Some(m) = f.min_level_over_base {
-            nonneg("fines.min_level_over_base", m)?;
-            if self.terrain_height + m >= self.container.wall_height {
-                return Err(PileError::InvalidConfig {
-                    field: "fines.min_level_over_base",
-                    value: format!("{m}"),
-                    reason: "the base's top plus this level must stay below the top of the walls",
-                });
-            }
-        }
         nonneg("terrain_height", self.terrain_height)?;
 
         if self.terrain_height >= self.container.wall_height {

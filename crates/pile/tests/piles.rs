@@ -141,31 +141,7 @@ fn fines_volume_balance_holds_within_one_percent_on_an_independent_grid() {
         let disp = displacement_grid(&cols, &f.displacement);
         let base = base_grid(&cols, f.terrain.as_ref());
         let void = void_volume(&cols, &disp, &base, f.height);
-        // Base fill (the runner's lowest fines level in the paper layout) lies outside the
-        // sample; it may only appear when the surface sits at that level.
-        let level = SceneSpec::new(preset(g).unwrap(), l, 1)
-            .config
-            .fines
-            .min_level_over_base
-            .map(|m| m + f.terrain.as_ref().map_or(0.0, |t| t.height));
-        if f.base_fill_volume > 0.0 {
-            let level = level.expect("base fill without a lowest fines level");
-            assert!(
-                (f.height - level).abs() < 1e-12,
-                "{g} {l:?}: base fill {:.6} m^3 with the fines at {:.4} m, above their lowest level {level:.4} m",
-                f.base_fill_volume,
-                f.height
-            );
-        }
-        if let Some(level) = level {
-            assert!(
-                f.height >= level - 1e-12,
-                "{g} {l:?}: fines at {} m below {level} m",
-                f.height
-            );
-        }
-        let realised =
-            (1.0 - f.porosity) * void - f.base_fill_volume + f.small_volume + f.grain_volume;
+        let realised = (1.0 - f.porosity) * void + f.small_volume + f.grain_volume;
         let target = s.fines_target.mass / s.pile.density;
         assert!(target > 0.0);
         let err = realised / target - 1.0;
