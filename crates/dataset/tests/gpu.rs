@@ -52,7 +52,7 @@ fn settled_fi23_scene_renders_alike_on_gpu_and_cpu_under_every_lighting() {
         ..plan.settings.clone()
     };
     let render = |p: &PreparedScene, seed: u64| {
-        render_setups(p, &plan.top, &plan.setups, &settings(seed)).unwrap()
+        render_setups(p, plan.top(), &plan.setups, &settings(seed)).unwrap()
     };
     let (g1, g2) = (render(&gpu, 1), render(&gpu, 2));
     let (c1, c2) = (render(&cpu, 1), render(&cpu, 2));
@@ -60,8 +60,8 @@ fn settled_fi23_scene_renders_alike_on_gpu_and_cpu_under_every_lighting() {
         "fi23 {} particles, {} grains, {} x {}, {} spp; GPU {:.1} s, CPU {:.1} s per render",
         plan.render.instances.len(),
         plan.render.grains.len(),
-        plan.top.width,
-        plan.top.height,
+        plan.top().width,
+        plan.top().height,
         plan.settings.spp,
         g1.stats.seconds,
         c1.stats.seconds

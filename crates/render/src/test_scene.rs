@@ -293,3 +293,56 @@ pub fn scatter_grains(scene: &mut RenderScene, n: usize, seed: u64) {
         .collect();
     scene.grains.extend(grains);
 }
+
+/// What the white-furnace test measures: a scene of albedo-1 objects under a uniform sky of
+/// radiance 1 must render 1 everywhere, whatever the backend.
+#[derive(Debug, Clone, Copy)]
+pub struct Furnace {
+    /// Mean radiance over the image.
+    pub mean: glam::Vec3,
+    /// Pixels off 1 by more than 10% in some channel.
+    pub far: usize,
+    /// Pixels in the image.
+    pub pixels: usize,
+    /// Pixels that see an object (so the test is about more than the sky).
+    pub object_pixels: usize,
+}
+
+/// Renders `prepared` from a 20 x 20 top-down camera over `container` under a uniform white
+/// sky at `spp` with `seed`, with paths long enough to carry the whole energy, and measures how
+/// far it is from white.
+pub fn white_furnace(
+    prepared: &crate::PreparedScene,
+    container: &Container,
+    spp: u32,
+    seed: u64,
+) -> Result<Furnace, crate::RenderError> {
+    let cam = crate::camera::Camera::top_down_pinhole(container, 20, 20, 40.0);
+    let st = crate::RenderSettings {
+        spp,
+        seed,
+        path: crate::integrator::PathSettings {
+            max_depth: 200,
+            rr_depth: 4,
+        },
+        threads: 2,
+        adaptive: None,
+    };
+    let out = crate::render(
+        prepared,
+        &cam,
+        &[crate::light::LightingSpec::Uniform { radiance: [1.0; 3] }],
+        &st,
+    )?;
+    let film = &out.images[0].1;
+    Ok(Furnace {
+        mean: film.mean(),
+        far: film
+            .pixels
+            .iter()
+            .filter(|p| (**p - glam::Vec3::ONE).abs().max_element() > 0.1)
+            .count(),
+        pixels: film.pixels.len(),
+        object_pixels: out.passes.instance.iter().filter(|&&i| i > 0).count(),
+    })
+}

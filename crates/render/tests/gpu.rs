@@ -12,7 +12,7 @@ use ballast_render::integrator::PathSettings;
 use ballast_render::light::LightingSpec;
 use ballast_render::material::{Look, Material};
 use ballast_render::quality::rel_mse;
-use ballast_render::test_scene::{rock_scene, scatter_grains};
+use ballast_render::test_scene::{rock_scene, scatter_grains, white_furnace};
 use ballast_render::{Container, PreparedScene, RenderError, RenderScene, RenderSettings};
 
 /// The scene prepared on the GPU, or `None` (with a notice) when this machine has no adapter
@@ -55,36 +55,19 @@ fn white_furnace_white_objects_under_uniform_white_sky_render_white() {
     let Some(prepared) = on_gpu(&scene) else {
         return;
     };
-    let cam = Camera::top_down_pinhole(&scene.container, 20, 20, 40.0);
-    let mut st = settings(64, 11);
-    st.path = PathSettings {
-        max_depth: 200,
-        rr_depth: 4,
-    };
-    let out = ballast_render::render(
-        &prepared,
-        &cam,
-        &[LightingSpec::Uniform { radiance: [1.0; 3] }],
-        &st,
-    )
-    .unwrap();
-    let film = &out.images[0].1;
-    let mean = film.mean();
+    let f = white_furnace(&prepared, &scene.container, 64, 11).unwrap();
     assert!(
-        (mean - glam::Vec3::ONE).abs().max_element() < 0.01,
-        "mean radiance {mean}, expected 1"
+        (f.mean - glam::Vec3::ONE).abs().max_element() < 0.01,
+        "mean radiance {}, expected 1",
+        f.mean
     );
     // Rocks are in view (the test means something): some pixels see them.
-    assert!(out.passes.instance.iter().filter(|&&i| i > 0).count() > 20);
-    let far = film
-        .pixels
-        .iter()
-        .filter(|p| (**p - glam::Vec3::ONE).abs().max_element() > 0.1)
-        .count();
+    assert!(f.object_pixels > 20);
     assert!(
-        far <= film.pixels.len() / 50,
-        "{far} of {} pixels off by > 10%",
-        film.pixels.len()
+        f.far <= f.pixels / 50,
+        "{} of {} pixels off by > 10%",
+        f.far,
+        f.pixels
     );
 }
 
