@@ -308,6 +308,26 @@ pub struct Furnace {
     pub object_pixels: usize,
 }
 
+impl Furnace {
+    /// The furnace test's verdict: mean within 1% of white, at most 2% of pixels off by more
+    /// than 10%, and objects in view (so the test is about more than the sky).
+    pub fn check(&self) -> Result<(), String> {
+        if (self.mean - glam::Vec3::ONE).abs().max_element() >= 0.01 {
+            return Err(format!("mean radiance {}, expected 1", self.mean));
+        }
+        if self.object_pixels <= 20 {
+            return Err(format!("only {} pixels see an object", self.object_pixels));
+        }
+        if self.far > self.pixels / 50 {
+            return Err(format!(
+                "{} of {} pixels off by > 10%",
+                self.far, self.pixels
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Renders `prepared` from a 20 x 20 top-down camera over `container` under a uniform white
 /// sky at `spp` with `seed`, with paths long enough to carry the whole energy, and measures how
 /// far it is from white.

@@ -56,19 +56,7 @@ fn white_furnace_white_objects_under_uniform_white_sky_render_white() {
         return;
     };
     let f = white_furnace(&prepared, &scene.container, 64, 11).unwrap();
-    assert!(
-        (f.mean - glam::Vec3::ONE).abs().max_element() < 0.01,
-        "mean radiance {}, expected 1",
-        f.mean
-    );
-    // Rocks are in view (the test means something): some pixels see them.
-    assert!(f.object_pixels > 20);
-    assert!(
-        f.far <= f.pixels / 50,
-        "{} of {} pixels off by > 10%",
-        f.far,
-        f.pixels
-    );
+    f.check().unwrap_or_else(|e| panic!("{e}"));
 }
 
 #[test]
