@@ -16,7 +16,7 @@
 use ballast_dataset::config::Config;
 use ballast_dataset::scene::plan_scene;
 use ballast_render::accel::Backend;
-use ballast_render::quality::rel_mse;
+use ballast_render::quality::agreement;
 use ballast_render::render::render_setups;
 use ballast_render::{PreparedScene, RenderError, RenderSettings};
 use ballast_shapes::Library;
@@ -69,23 +69,18 @@ fn settled_fi23_scene_renders_alike_on_gpu_and_cpu_under_every_lighting() {
     assert_eq!(g1.passes, c1.passes, "passes come from the CPU BVH on both");
     for k in 0..plan.setups.len() {
         let name = &g1.images[k].0;
-        // A renderer's noise: relMSE between two of its renders with independent seeds (twice
-        // one render's own). Unbiased renderers give relMSE(gpu, cpu) about half the sum.
-        let noise_g = rel_mse(&g1.images[k].1, &g2.images[k].1).unwrap();
-        let noise_c = rel_mse(&c1.images[k].1, &c2.images[k].1).unwrap();
-        let between = rel_mse(&g1.images[k].1, &c1.images[k].1).unwrap();
-        eprintln!("{name}: relMSE gpu-cpu {between:.5}, noise gpu {noise_g:.5}, cpu {noise_c:.5}");
-        assert!(
-            between < noise_g + noise_c,
-            "{name}: relMSE between GPU and CPU {between} >= noise {noise_g} + {noise_c}"
+        let a = agreement(
+            &g1.images[k].1,
+            &g2.images[k].1,
+            &c1.images[k].1,
+            &c2.images[k].1,
+        )
+        .unwrap();
+        eprintln!(
+            "{name}: relMSE gpu-cpu {:.5}, noise gpu {:.5}, cpu {:.5}",
+            a.between, a.noise_a, a.noise_b
         );
-        let (mg, mc) = (g1.images[k].1.mean(), c1.images[k].1.mean());
-        let off = (0..3)
-            .map(|c| (mg[c] - mc[c]).abs() / mc[c].max(1e-6))
-            .fold(0.0f32, f32::max);
-        assert!(
-            off < 0.03,
-            "{name}: mean {mg} on the GPU vs {mc} on the CPU"
-        );
+        a.check(0.03)
+            .unwrap_or_else(|e| panic!("{name}: GPU against CPU: {e}"));
     }
 }

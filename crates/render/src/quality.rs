@@ -56,6 +56,54 @@ pub fn rel_mse_of_mean(a: &Film, b: &Film) -> Result<f64> {
     rel_mse(a, &mean_of(a, b))
 }
 
+/// How two renderers' images of one scene and lighting compare, from two renders of each with
+/// independent seeds (`a1`, `a2` from one renderer, `b1`, `b2` from the other).
+#[derive(Debug, Clone, Copy)]
+pub struct Agreement {
+    /// relMSE of `a1` against `b1`.
+    pub between: f64,
+    /// The first renderer's noise: relMSE of `a1` against `a2`, twice one render's own error.
+    pub noise_a: f64,
+    /// The second renderer's noise, likewise.
+    pub noise_b: f64,
+    /// Mean radiance of `a1`.
+    pub mean_a: glam::Vec3,
+    /// Mean radiance of `b1`.
+    pub mean_b: glam::Vec3,
+}
+
+/// Measures how `a1` (with `a2`) and `b1` (with `b2`) agree; errors on size mismatch.
+pub fn agreement(a1: &Film, a2: &Film, b1: &Film, b2: &Film) -> Result<Agreement> {
+    Ok(Agreement {
+        between: rel_mse(a1, b1)?,
+        noise_a: rel_mse(a1, a2)?,
+        noise_b: rel_mse(b1, b2)?,
+        mean_a: a1.mean(),
+        mean_b: b1.mean(),
+    })
+}
+
+impl Agreement {
+    /// The verdict: unbiased renderers give `between` about half of `noise_a + noise_b` (a bias
+    /// of the noise's size doubles it), so it must stay below the sum; and the means must agree
+    /// within `mean_tolerance` relative in every channel (a global bias hides in relMSE's
+    /// noise otherwise).
+    pub fn check(&self, mean_tolerance: f32) -> std::result::Result<(), String> {
+        if self.between >= self.noise_a + self.noise_b {
+            return Err(format!(
+                "relMSE between the renderers {} >= noise {} + {}",
+                self.between, self.noise_a, self.noise_b
+            ));
+        }
+        let off = ((self.mean_a - self.mean_b).abs() / self.mean_b.max(glam::Vec3::splat(1e-6)))
+            .max_element();
+        if off >= mean_tolerance {
+            return Err(format!("mean {} against {}", self.mean_a, self.mean_b));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,7 +11,7 @@ use ballast_render::camera::Camera;
 use ballast_render::integrator::PathSettings;
 use ballast_render::light::LightingSpec;
 use ballast_render::material::{Look, Material};
-use ballast_render::quality::rel_mse;
+use ballast_render::quality::agreement;
 use ballast_render::test_scene::{rock_scene, scatter_grains, white_furnace};
 use ballast_render::{Container, PreparedScene, RenderError, RenderScene, RenderSettings};
 
@@ -164,23 +164,19 @@ fn gpu_and_cpu_agree_within_their_own_noise_under_every_lighting() {
     assert!(g1.passes.instance.iter().filter(|&&i| i > 0).count() > 100);
     for k in 0..lightings.len() {
         let name = &g1.images[k].0;
-        // Each renderer's noise: the relMSE between two of its renders with independent seeds,
-        // twice one render's own error. Unbiased renderers give relMSE(gpu, cpu) about half of
-        // the sum; a bias of the size of the noise doubles it.
-        let noise_g = rel_mse(&g1.images[k].1, &g2.images[k].1).unwrap();
-        let noise_c = rel_mse(&c1.images[k].1, &c2.images[k].1).unwrap();
-        let between = rel_mse(&g1.images[k].1, &c1.images[k].1).unwrap();
-        eprintln!("{name}: relMSE gpu-cpu {between:.5}, noise gpu {noise_g:.5}, cpu {noise_c:.5}");
-        assert!(
-            between < noise_g + noise_c,
-            "{name}: relMSE between GPU and CPU {between} >= noise {noise_g} + {noise_c}"
+        let a = agreement(
+            &g1.images[k].1,
+            &g2.images[k].1,
+            &c1.images[k].1,
+            &c2.images[k].1,
+        )
+        .unwrap();
+        eprintln!(
+            "{name}: relMSE gpu-cpu {:.5}, noise gpu {:.5}, cpu {:.5}",
+            a.between, a.noise_a, a.noise_b
         );
-        // And the means agree closely (a global bias hides in relMSE's noise otherwise).
-        let (mg, mc) = (g1.images[k].1.mean(), c1.images[k].1.mean());
-        assert!(
-            ((mg - mc).abs() / mc.max(glam::Vec3::splat(1e-6))).max_element() < 0.03,
-            "{name}: mean {mg} on the GPU vs {mc} on the CPU"
-        );
+        a.check(0.03)
+            .unwrap_or_else(|e| panic!("{name}: GPU against CPU: {e}"));
     }
 }
 

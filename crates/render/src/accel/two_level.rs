@@ -80,6 +80,18 @@ pub struct TwoLevelBvh {
     tlas_count: usize,
 }
 
+/// A shape's triangles as obvhs builds them (the CPU BLASes here and the GPU's flattened ones).
+pub(crate) fn shape_triangles(shape: &[[Vec3A; 3]]) -> Vec<Triangle> {
+    shape
+        .iter()
+        .map(|t| Triangle {
+            v0: t[0],
+            v1: t[1],
+            v2: t[2],
+        })
+        .collect()
+}
+
 impl TwoLevelBvh {
     /// Builds BLASes for `shapes` (triangles in shape frames) and the TLAS over `instances`.
     /// Instances are reordered (their order is internal); a shape without instances costs only its BLAS.
@@ -93,14 +105,7 @@ impl TwoLevelBvh {
         let blas: Vec<Blas> = shapes
             .iter()
             .map(|tris| {
-                let tris: Vec<Triangle> = tris
-                    .iter()
-                    .map(|t| Triangle {
-                        v0: t[0],
-                        v1: t[1],
-                        v2: t[2],
-                    })
-                    .collect();
+                let tris = shape_triangles(tris);
                 // Build quality pays for itself: a shape's BLAS is traced by every instance.
                 let params = if tris.len() > 200_000 {
                     BvhBuildParams::fast_build()

@@ -33,7 +33,6 @@ use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::builder::{build_bvh2, build_bvh2_from_tris};
 use obvhs::bvh2::Bvh2;
-use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use wgpu::util::DeviceExt;
 
@@ -269,14 +268,7 @@ impl GpuRenderer {
                 tri_count += 1;
                 continue;
             }
-            let tris: Vec<Triangle> = shape
-                .iter()
-                .map(|t| Triangle {
-                    v0: t[0],
-                    v1: t[1],
-                    v2: t[2],
-                })
-                .collect();
+            let tris = crate::accel::two_level::shape_triangles(shape);
             let bvh = build_bvh2_from_tris(&tris, params, &mut Default::default());
             depth = depth.max(bvh_depth(&bvh));
             push_nodes(&mut node_words, &bvh);
