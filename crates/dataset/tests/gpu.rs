@@ -3,12 +3,12 @@
 //! rendered at 200 x 200 on the GPU and on the CPU; the images must agree within their own
 //! noise for every lighting.
 //!
-//!     cargo test -p ballast-dataset --features gpu --test gpu -- --ignored --nocapture
+//!     CI=1 cargo test -p ballast-dataset --features gpu --test gpu -- --nocapture
 //!
-//! Ignored by default: on lavapipe with 2 cores a GPU render of this scene took 191 s (the CPU
-//! renderer 12.6 s), too long for CI's budget; on a real GPU it is quick. Measured (2026-12-17,
-//! load average ~11): relMSE GPU-CPU 0.069 / 0.065 / 0.083 against noise sums 0.144 / 0.139 /
-//! 0.176 for sun / overcast / shade.
+//! `.ci/run` runs it on lavapipe. There, on 2 otherwise idle cores, the test took 143 s
+//! (2026-12-18): 71 s for the first GPU render (the shader compile included), 49 s for the
+//! second, 4.7 s per CPU render; relMSE GPU-CPU 0.069 / 0.065 / 0.083 against noise sums
+//! 0.144 / 0.139 / 0.176 for sun / overcast / shade. On a real GPU it takes seconds.
 //!
 //! Without an adapter the test prints a notice and passes, unless `CI` is set (CI installs
 //! lavapipe), where it fails.
@@ -22,7 +22,6 @@ use ballast_render::{PreparedScene, RenderError, RenderSettings};
 use ballast_shapes::Library;
 
 #[test]
-#[ignore = "about 7 minutes on lavapipe with 2 busy cores (3.2 min per GPU render); run with --ignored"]
 fn settled_fi23_scene_renders_alike_on_gpu_and_cpu_under_every_lighting() {
     let text = "seed = 23\ngradations = [\"fi23\"]\n[pile]\nlayout = \"dense\"\n\
                 [render]\nresolution = 200\nspp = 16\n\

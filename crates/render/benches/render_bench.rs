@@ -8,9 +8,9 @@
 //!
 //! Environment: BENCH_RES (default 1000), BENCH_SPP (16), BENCH_ROCKS (500), BENCH_LIGHTINGS
 //! (sun), BENCH_THREADS (0 = all), BENCH_FINES (1), BENCH_GRAINS (0; e.g. 10000000 for the
-//! memory check), BENCH_FLAT (0; 1 = every material a constant albedo, what the GPU backend
-//! shades: `BALLAST_ACCEL=gpu BENCH_FLAT=1 cargo bench -p ballast-render --features gpu --bench
-//! render_bench`), BENCH_OUT (folder for the images; unset = none).
+//! memory check), BENCH_FLAT (0; 1 = every material a constant albedo, to compare backends
+//! without texture cost: `BALLAST_ACCEL=gpu BENCH_FLAT=1 cargo bench -p ballast-render --features
+//! gpu --bench render_bench`), BENCH_OUT (folder for the images; unset = none).
 
 use std::time::Instant;
 
