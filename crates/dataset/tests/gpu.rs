@@ -5,10 +5,11 @@
 //!
 //!     CI=1 cargo test -p ballast-dataset --features gpu --test gpu -- --nocapture
 //!
-//! `.ci/run` runs it on lavapipe. There, on 2 otherwise idle cores, the test took 143 s
-//! (2026-12-18): 71 s for the first GPU render (the shader compile included), 49 s for the
-//! second, 4.7 s per CPU render; relMSE GPU-CPU 0.069 / 0.065 / 0.083 against noise sums
-//! 0.144 / 0.139 / 0.176 for sun / overcast / shade. On a real GPU it takes seconds.
+//! `.ci/run` runs it on lavapipe. There, on 2 otherwise idle cores, the test took 112 s
+//! (2026-12-18, kernel already in Mesa's shader cache; compiling it adds about a minute):
+//! 45 s per GPU render, 4.3 s per CPU render; relMSE GPU-CPU 0.055 / 0.052 / 0.069 against
+//! noise sums 0.111 / 0.106 / 0.139 for sun / overcast / shade (GPU and CPU noise equal
+//! within 1%, since the kernel samples as the CPU does). On a real GPU it takes seconds.
 //!
 //! Without an adapter the test prints a notice and passes, unless `CI` is set (CI installs
 //! lavapipe), where it fails.

@@ -83,8 +83,7 @@ fn sunlit_diffuse_plane_matches_analytic_radiance() {
             azimuth_deg: 30.0,
             irradiance: 2.0,
         };
-        // 64 samples: the kernel's samples are independent, not stratified as the CPU's are, and
-        // the disc's cosine varies by +-1% at 25 degrees.
+        // 64 samples: the sun disc's cosine varies by +-1% at 25 degrees.
         let out = ballast_render::render(&prepared, &cam, &[sun], &settings(64, 11)).unwrap();
         let expected = 0.5 / std::f32::consts::PI * 2.0 * elevation.to_radians().sin();
         for p in &out.images[0].1.pixels {

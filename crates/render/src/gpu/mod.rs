@@ -17,11 +17,12 @@
 //! dispatch runs long enough for a display driver's watchdog. Progress goes to stderr every few
 //! seconds on long renders.
 //!
-//! Determinism: a sample's random numbers are a hash of (seed, pixel, sample, dimension) and
+//! Determinism: a sample's random numbers are a function of (seed, pixel, sample, dimension)
+//! (the CPU's padded R2 scheme, stratified per pixel, in 32-bit arithmetic: trace.wgsl) and
 //! each pixel's sums are added in sample order by one invocation, so the same seed gives the
 //! same bytes on the same adapter and driver (`scene.json` records both). The device's
 //! arithmetic differs from the CPU's (fused multiply-adds, transcendental functions, f32
-//! camera), and the sampler differs from the CPU's low-discrepancy one, so GPU and CPU images
+//! camera), and its hashes differ from the CPU sampler's 64-bit ones, so GPU and CPU images
 //! agree statistically, not in bytes.
 //!
 //! Not on the GPU yet: adaptive sampling (refused with an error that says how to render on the
@@ -551,7 +552,7 @@ impl GpuRenderer {
             .u(ny)
             .f(zmin)
             .f(zmax)
-            .u(0);
+            .u(d.settings.spp);
         debug_assert_eq!(w.0.len(), 40);
         w
     }

@@ -89,7 +89,7 @@ struct Params {
     hf_ny: u32,
     hf_zmin: f32,
     hf_zmax: f32,
-    _pad: u32,
+    spp: u32, // samples per pixel of the whole render: the sampler's point count
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -105,6 +105,14 @@ struct Params {
 @group(0) @binding(10) var<storage, read_write> ray_counts: array<u32>; // per pixel
 
 // ---- random numbers: a pure function of (seed, pixel, sample, dimension) ----
+//
+// The CPU sampler's scheme (sampler.rs): each 2-D dimension pair of a pixel takes the points
+// 0..spp of the R2 sequence, x_n = frac(0.5 + n (1/g, 1/g^2)), in an order shuffled per
+// (pixel, dimension) and with a Cranley-Patterson shift per (pixel, dimension), so the spp
+// points of a pixel are stratified in every pair while pairs stay decorrelated. WGSL has no
+// 64-bit integers or f64, so the hashes are 32-bit and the fractions are taken in 0.32 fixed
+// point, where u32 multiplication wraps exactly as frac does: the values differ from the CPU's,
+// their stratification does not.
 
 fn hash(x0: u32) -> u32 {
     // lowbias32 (Wellons): a well-mixing 32-bit integer hash.
@@ -117,26 +125,67 @@ fn hash(x0: u32) -> u32 {
     return x;
 }
 
+// 1/g and 1/g^2 of the plastic number g in 0.32 fixed point.
+const R2_A1: u32 = 3242174889u;
+const R2_A2: u32 = 2447445414u;
+
 struct Rng {
-    state: u32,
+    key: u32,
+    sample: u32,
     dim: u32,
 }
 
 fn rng_new(pixel: u32, sample: u32) -> Rng {
-    let s = hash(params.seed_lo ^ hash(params.seed_hi ^ hash(pixel ^ hash(sample * 0x9e3779b9u))));
-    return Rng(s, 0u);
+    let k = hash(params.seed_lo ^ hash(params.seed_hi ^ hash(pixel ^ 0x9e3779b9u)));
+    return Rng(k, sample, 0u);
 }
 
-fn rng_1d(r: ptr<function, Rng>) -> f32 {
-    (*r).dim += 1u;
-    let x = hash((*r).state ^ hash((*r).dim * 0x85ebca6bu));
-    return f32(x >> 8u) * (1.0 / 16777216.0);
+// A pseudo-random permutation of 0..n keyed by key: sampler.rs's `permute` (Kensler 2013,
+// cycle-walking over bijective mixes of the next power of two), in the same u32 arithmetic.
+fn permute(i0: u32, n: u32, key: u32) -> u32 {
+    if n <= 1u {
+        return 0u;
+    }
+    var w = n - 1u;
+    w |= w >> 1u;
+    w |= w >> 2u;
+    w |= w >> 4u;
+    w |= w >> 8u;
+    w |= w >> 16u;
+    var i = i0;
+    loop {
+        i ^= key;
+        i *= 0xe170893du;
+        i ^= key >> 16u;
+        i ^= (i & w) >> 4u;
+        i ^= key >> 8u;
+        i *= 0x0929eb3fu;
+        i ^= key >> 23u;
+        i ^= (i & w) >> 1u;
+        i *= 1u | (key >> 27u);
+        i *= 0x6935fa69u;
+        i ^= (i & w) >> 11u;
+        i *= 0x74dcb303u;
+        i ^= (i & w) >> 2u;
+        i *= 0x9e501cc3u;
+        i ^= (i & w) >> 2u;
+        i *= 0xc860a3dfu;
+        i &= w;
+        i ^= i >> 5u;
+        if i < n {
+            break;
+        }
+    }
+    return (i + key) % n;
 }
 
 fn rng_2d(r: ptr<function, Rng>) -> vec2f {
-    let a = rng_1d(r);
-    let b = rng_1d(r);
-    return vec2f(a, b);
+    let h = hash((*r).key ^ hash((*r).dim * 0x85ebca6bu + 0x68e31da4u));
+    (*r).dim += 1u;
+    let idx = permute((*r).sample, max(params.spp, 1u), h);
+    let fx = idx * R2_A1 + hash(h ^ 0x2c1b3c6du) + 0x80000000u;
+    let fy = idx * R2_A2 + hash(h ^ 0x297a2d39u) + 0x80000000u;
+    return vec2f(f32(fx >> 8u), f32(fy >> 8u)) * (1.0 / 16777216.0);
 }
 
 // ---- geometry ----
