@@ -12,7 +12,8 @@
 //! within 1%, since the kernel samples as the CPU does). On a real GPU it takes seconds.
 //!
 //! Without an adapter the test prints a notice and passes, unless `CI` is set (CI installs
-//! lavapipe), where it fails.
+//! lavapipe), where it fails. Without the feature it is ignored, but still compiled (and so
+//! linted by the workspace's clippy).
 
 use ballast_dataset::config::Config;
 use ballast_dataset::scene::plan_scene;
@@ -23,6 +24,10 @@ use ballast_render::{PreparedScene, RenderError, RenderSettings};
 use ballast_shapes::Library;
 
 #[test]
+#[cfg_attr(
+    not(feature = "gpu"),
+    ignore = "needs the feature gpu: cargo test -p ballast-dataset --features gpu --test gpu"
+)]
 fn settled_fi23_scene_renders_alike_on_gpu_and_cpu_under_every_lighting() {
     let text = "seed = 23\ngradations = [\"fi23\"]\n[pile]\nlayout = \"dense\"\n\
                 [render]\nresolution = 200\nspp = 16\n\
