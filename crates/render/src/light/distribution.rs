@@ -51,10 +51,11 @@ impl Distribution1D {
     /// the guide past u, then forward over the segments that end at or below u.
     fn segment(&self, u: f32) -> usize {
         let n = self.func.len();
-        let m = self.guide.len();
-        if n == 0 || m == 0 {
+        if n == 0 {
             return 0;
         }
+        // The guide has max(n, 1) entries (`new`), so at least one here.
+        let m = self.guide.len();
         let b = ((u * m as f32) as usize).min(m - 1);
         let mut i = self.guide[b] as usize;
         while i > 0 && self.cdf[i] > u {
