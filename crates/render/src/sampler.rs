@@ -121,8 +121,8 @@ impl PixelSampler {
         let n = self.base as f64 + idx as f64;
         let sx = (h >> 32) as f64 / 4_294_967_296.0;
         let sy = ((h >> 8) & 0xff_ffff) as f64 / 16_777_216.0;
-        let x = (0.5 + R2_A1 * n + sx).fract();
-        let y = (0.5 + R2_A2 * n + sy).fract();
+        let x = fract_pos(0.5 + R2_A1 * n + sx);
+        let y = fract_pos(0.5 + R2_A2 * n + sy);
         [clamp_open(x as f32), clamp_open(y as f32)]
     }
 
@@ -131,6 +131,13 @@ impl PixelSampler {
     pub fn get_1d(&mut self) -> f32 {
         self.get_2d()[0]
     }
+}
+
+/// `x.fract()` for 0 <= x < 2^53 (here x < 2^33), without the libm `trunc` call that
+/// `f64::fract` is on a target without SSE4.1: the integer part converts exactly.
+#[inline]
+fn fract_pos(x: f64) -> f64 {
+    x - (x as u64) as f64
 }
 
 /// Keeps f32 rounding from producing exactly 1.0.
@@ -142,6 +149,20 @@ fn clamp_open(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fract_pos_is_fract_over_the_sampler_range() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..100_000 {
+            s = mix64(s);
+            // The sampler's arguments: 0.5 + a * n + shift, n below 2^32.
+            let x = 0.5 + R2_A1 * (s >> 32) as f64 + (s & 0xffff_ffff) as f64 / 4_294_967_296.0;
+            assert_eq!(fract_pos(x).to_bits(), x.fract().to_bits(), "x = {x}");
+        }
+        for x in [0.0, 0.5, 1.0, 1.5, 4_294_967_295.999, 9.007e15] {
+            assert_eq!(fract_pos(x).to_bits(), x.fract().to_bits(), "x = {x}");
+        }
+    }
 
     #[test]
     fn permutation_is_a_bijection_for_every_size() {

@@ -10,6 +10,19 @@ use obvhs::triangle::Triangle;
 
 use crate::scene::HeightField;
 
+/// `x.floor() as i64`, without the libm call that `f32::floor` is on a target without SSE4.1
+/// (every ray walks the field, so the call showed in profiles). Equal for every f32: NaN gives 0
+/// and out-of-range values saturate either way.
+#[inline]
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    if (t as f32) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// A traceable height field.
 #[derive(Debug, Clone)]
 pub struct HeightFieldAccel {
@@ -121,8 +134,8 @@ impl HeightFieldAccel {
         let p = origin + dir * t0;
         let nxc = (self.nx - 1) as i64;
         let nyc = (self.ny - 1) as i64;
-        let mut i = (((p.x - self.origin[0]) / self.cell).floor() as i64).clamp(0, nxc - 1);
-        let mut j = (((p.y - self.origin[1]) / self.cell).floor() as i64).clamp(0, nyc - 1);
+        let mut i = floor_i64((p.x - self.origin[0]) / self.cell).clamp(0, nxc - 1);
+        let mut j = floor_i64((p.y - self.origin[1]) / self.cell).clamp(0, nyc - 1);
         let step_i: i64 = if dir.x > 0.0 { 1 } else { -1 };
         let step_j: i64 = if dir.y > 0.0 { 1 } else { -1 };
         let next_x = self.origin[0] + (i + (step_i > 0) as i64) as f32 * self.cell;
@@ -212,6 +225,44 @@ impl HeightFieldAccel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_i64_is_floor_for_every_kind_of_value() {
+        let xs = [
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999_8,
+            -2.000_000_2,
+            1e-30,
+            -1e-30,
+            8_388_607.5,
+            -8_388_607.5,
+            1.5e10,
+            -1.5e10,
+            1e30,
+            -1e30,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        for x in xs {
+            assert_eq!(floor_i64(x), x.floor() as i64, "x = {x}");
+        }
+        let mut s = 0x1234_5678u32;
+        for _ in 0..100_000 {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            let x = f32::from_bits(s);
+            assert_eq!(floor_i64(x), x.floor() as i64, "x = {x}");
+        }
+    }
     use crate::accel::two_level::{InstanceRecord, TwoLevelBvh};
     use crate::accel::{Accel, Ray};
 
