@@ -4,6 +4,7 @@
 //! AABB during the build, about 80 / 8 bytes of CWBVH node after it), so 10 million grains cost
 //! well under 1 GB; shapes are stored once however often they are used.
 
+use std::collections::HashMap;
 use std::time::Duration;
 
 use glam::{Quat, Vec3A};
@@ -63,10 +64,70 @@ impl InstanceRecord {
     }
 }
 
+/// A shape's BVH and its triangles, indexed.
+///
+/// Rock shapes are unique per particle (2k-8k triangles each), so the BLASes of a scene are tens
+/// to hundreds of MB, far beyond the caches, and a ray that enters a rock waits on memory. As
+/// obvhs `Triangle`s (three 16-byte `Vec3A`) a triangle took 48 bytes; as u16 indices into
+/// the shape's deduplicated 12-byte vertices it takes about 12 (6 for the indices, half a
+/// vertex), u32 indices for shapes of more than 65,536 vertices. The vertices are the same
+/// f32 values and the intersection the same obvhs routine, so every hit is bit-identical.
 struct Blas {
     bvh: CwBvh,
+    vertices: Vec<[f32; 3]>,
     /// Triangles in BVH leaf order (so leaf ids index them directly).
-    tris: Vec<Triangle>,
+    indices: Indices,
+}
+
+enum Indices {
+    U16(Vec<[u16; 3]>),
+    U32(Vec<[u32; 3]>),
+}
+
+impl Blas {
+    fn new(bvh: CwBvh, tris: &[Triangle]) -> Self {
+        let mut vertices: Vec<[f32; 3]> = Vec::new();
+        let mut index: HashMap<[u32; 3], u32> = HashMap::new();
+        let mut corner = |v: Vec3A| -> u32 {
+            let key = v.to_array().map(f32::to_bits);
+            *index.entry(key).or_insert_with(|| {
+                vertices.push(v.to_array());
+                vertices.len() as u32 - 1
+            })
+        };
+        let ordered: Vec<[u32; 3]> = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let t = &tris[i as usize];
+                [corner(t.v0), corner(t.v1), corner(t.v2)]
+            })
+            .collect();
+        let indices = if vertices.len() <= 1 << 16 {
+            Indices::U16(ordered.iter().map(|t| t.map(|i| i as u16)).collect())
+        } else {
+            Indices::U32(ordered)
+        };
+        Blas {
+            bvh,
+            vertices,
+            indices,
+        }
+    }
+
+    /// Leaf-order triangle `k`, exactly as it was given to the build.
+    #[inline]
+    fn triangle(&self, k: usize) -> Triangle {
+        let [a, b, c] = match &self.indices {
+            Indices::U16(t) => t[k].map(usize::from),
+            Indices::U32(t) => t[k].map(|i| i as usize),
+        };
+        Triangle {
+            v0: Vec3A::from_array(self.vertices[a]),
+            v1: Vec3A::from_array(self.vertices[b]),
+            v2: Vec3A::from_array(self.vertices[c]),
+        }
+    }
 }
 
 /// The default acceleration structure.
@@ -103,7 +164,7 @@ impl TwoLevelBvh {
         height_field: Option<(HeightFieldAccel, InstanceRecord)>,
     ) -> Self {
         let blas: Vec<Blas> = shapes
-            .iter()
+            .par_iter()
             .map(|tris| {
                 let tris = shape_triangles(tris);
                 // Build quality pays for itself: a shape's BLAS is traced by every instance.
@@ -117,12 +178,7 @@ impl TwoLevelBvh {
                     ..params
                 };
                 let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
-                let ordered = bvh
-                    .primitive_indices
-                    .iter()
-                    .map(|&i| tris[i as usize])
-                    .collect();
-                Blas { bvh, tris: ordered }
+                Blas::new(bvh, &tris)
             })
             .collect();
         // Exact world boxes from the transformed vertices (tighter than transforming the local
@@ -210,7 +266,7 @@ impl Accel for TwoLevelBvh {
             let mut lh = RayHit::none();
             if blas
                 .bvh
-                .ray_traverse(lr, &mut lh, |lr2, tri| blas.tris[tri].intersect(lr2))
+                .ray_traverse(lr, &mut lh, |lr2, tri| blas.triangle(tri).intersect(lr2))
             {
                 best = Some(Hit {
                     t: lh.t,
@@ -241,7 +297,7 @@ impl Accel for TwoLevelBvh {
             let lr = inst.local_ray(wr);
             if blas
                 .bvh
-                .ray_traverse_miss(lr, |lr2, tri| blas.tris[tri].intersect(lr2))
+                .ray_traverse_miss(lr, |lr2, tri| blas.triangle(tri).intersect(lr2))
             {
                 f32::INFINITY
             } else {
@@ -260,7 +316,7 @@ impl Accel for TwoLevelBvh {
                 return hf.triangle(tri);
             }
         }
-        let t = &self.blas[self.instances[i as usize].shape as usize].tris[tri as usize];
+        let t = self.blas[self.instances[i as usize].shape as usize].triangle(tri as usize);
         [t.v0, t.v1, t.v2]
     }
 }
