@@ -225,6 +225,8 @@ impl HeightFieldAccel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::accel::two_level::{InstanceRecord, TwoLevelBvh};
+    use crate::accel::{Accel, Ray};
 
     #[test]
     fn floor_i64_is_floor_for_every_kind_of_value() {
@@ -263,8 +265,6 @@ mod tests {
             assert_eq!(floor_i64(x), x.floor() as i64, "x = {x}");
         }
     }
-    use crate::accel::two_level::{InstanceRecord, TwoLevelBvh};
-    use crate::accel::{Accel, Ray};
 
     #[test]
     fn dda_hits_equal_the_triangulated_grid_hits() {

@@ -66,12 +66,12 @@ impl InstanceRecord {
 
 /// A shape's BVH and its triangles, indexed.
 ///
-/// Rock shapes are unique per particle (2k-8k triangles each), so the BLASes of a scene are tens
-/// to hundreds of MB, far beyond the caches, and a ray that enters a rock waits on memory. As
-/// obvhs `Triangle`s (three 16-byte `Vec3A`) a triangle took 48 bytes; as u16 indices into
-/// the shape's deduplicated 12-byte vertices it takes about 12 (6 for the indices, half a
-/// vertex), u32 indices for shapes of more than 65,536 vertices. The vertices are the same
-/// f32 values and the intersection the same obvhs routine, so every hit is bit-identical.
+/// Rock shapes are render meshes of 2k-8k triangles, so a scene's BLASes are the bulk of its
+/// render memory. As obvhs `Triangle`s (three 16-byte `Vec3A`) a triangle took 48 bytes; as u16
+/// indices into the shape's deduplicated 12-byte vertices it takes about 12 (6 for the indices,
+/// half a vertex), u32 indices for shapes of more than 65,536 vertices (a dense 1000 px scene:
+/// peak RSS 494 -> 434 MB, BENCHMARKS.md). The vertices are the same f32 values and the
+/// intersection the same obvhs routine, so every hit is bit-identical.
 struct Blas {
     bvh: CwBvh,
     vertices: Vec<[f32; 3]>,
