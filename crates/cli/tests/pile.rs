@@ -99,7 +99,8 @@ fn pile_writes_scene_meshes_grains_and_glb_identically_on_one_and_two_threads() 
         stats.fines_balance_error
     );
     // One world-space mesh per coarse particle, readable by the mesh crate.
-    let m = ballast_mesh::read(&a.join("meshes/particle_0001.ply"), ballast_core::Unit::M).unwrap();
+    let m =
+        ballast_mesh::read(&a.join("meshes/particle_00001.ply"), ballast_core::Unit::M).unwrap();
     assert!(!m.triangles.is_empty());
     assert_eq!(std::fs::read_dir(a.join("meshes")).unwrap().count(), 400);
     let glb = std::fs::read(a.join("scene.glb")).unwrap();

@@ -1,6 +1,7 @@
 //! A settled pile written as a folder (`ballast-synth pile`): `scene.json` (the one scene
 //! document of [`crate::document`], without the parts only a rendered scene has),
-//! `meshes/particle_XXXX.ply` (world-space render meshes of the coarse particles), `grains.bin`
+//! `meshes/particle_XXXXX.ply` (world-space render meshes of the coarse particles, named as
+//! `generate` names them), `grains.bin`
 //! (see [`ballast_pile::grains`]) and optionally `scene.glb`. In the library so that every front
 //! end writes the same folder.
 
@@ -42,7 +43,7 @@ pub fn write_folder(
         let dir = out.join("meshes");
         fs::create_dir_all(&dir).map_err(|e| creating(&dir, e))?;
         for p in &scene.pile.particles {
-            let path = dir.join(format!("particle_{:04}.ply", p.id));
+            let path = dir.join(format!("particle_{:05}.ply", p.id));
             ballast_mesh::write(&path, &p.world_mesh(lib))
                 .map_err(|e| format!("writing {}: {e}", path.display()))?;
         }

@@ -1,7 +1,7 @@
 //! `ballast-synth pile --gradation fi23 --seed 1 [--layout paper|dense] --out DIR [--gltf]`:
 //! one settled ballast pile with its fines, written as `scene.json` (the scene document that
 //! `generate` writes too, `ballast_dataset::document`, without the image parts; wall-clock
-//! figures apart under "timings"), `meshes/particle_XXXX.ply` (world-space render
+//! figures apart under "timings"), `meshes/particle_XXXXX.ply` (world-space render
 //! meshes of the coarse particles), `grains.bin` (see `ballast_pile::grains`) and, with
 //! `--gltf`, `scene.glb`.
 
