@@ -18,6 +18,7 @@
 use glam::{Vec3, Vec3A};
 
 use crate::accel::{Hit, Ray};
+use crate::light::envmap::EnvDir;
 use crate::light::LightSetup;
 use crate::material::bsdf::{Frame, OrenNayar};
 use crate::render::PreparedScene;
@@ -136,12 +137,13 @@ pub fn trace_sample(
         rays += 1;
         let Some(hit) = acc.intersect(&ray) else {
             let d = ray.dir.normalize();
+            let angles = EnvDir::new(d);
             for (k, l) in lights.iter().enumerate() {
-                let mut le = l.env.eval(d)
+                let mut le = l.env.eval_at(&angles)
                     * if depth == 0 {
                         1.0
                     } else {
-                        power_heuristic(prev_pdf, (1.0 - l.sun_probability) * l.env.pdf(d))
+                        power_heuristic(prev_pdf, (1.0 - l.sun_probability) * l.env.pdf_at(&angles))
                     };
                 if let Some(sun) = &l.sun {
                     if sun.contains(d) {

@@ -57,6 +57,50 @@ pub fn luminance(c: Vec3) -> f32 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }
 
+/// A direction's angles as every environment map looks them up: the polar coordinate v = θ / π,
+/// the azimuth atan2(y, x) before a map's rotation, and sin θ. Maps differ only in their rotation,
+/// so a ray that escapes computes these once for all the lightings it is weighed under (the
+/// inverse trigonometry was a third of what evaluating four lightings cost).
+#[derive(Debug, Clone, Copy)]
+pub struct EnvDir {
+    v: f32,
+    azimuth: f32,
+    sin_t: f32,
+}
+
+impl EnvDir {
+    /// The angles of `d` (unit).
+    #[inline]
+    pub fn new(d: Vec3A) -> Self {
+        let theta = d.z.clamp(-1.0, 1.0).acos();
+        let v = (theta / PI).min(1.0 - f32::EPSILON);
+        EnvDir {
+            v,
+            azimuth: d.y.atan2(d.x),
+            sin_t: (PI * v).sin(),
+        }
+    }
+}
+
+/// `x.rem_euclid(1.0)`, without the `fmodf` call: for |x| < 2^23, `x - trunc(x)` is exact
+/// (Sterbenz), as `x % 1.0` is, so both give the same bits; larger values keep the library call.
+#[inline]
+fn rem_euclid_one(x: f32) -> f32 {
+    if x.abs() < 8_388_608.0 {
+        let r = x - (x as i32) as f32;
+        if r == 0.0 {
+            // `%` keeps the sign of x on an exact zero (and -0.0 < 0.0 is false).
+            0.0f32.copysign(x)
+        } else if r < 0.0 {
+            r + 1.0
+        } else {
+            r
+        }
+    } else {
+        x.rem_euclid(1.0)
+    }
+}
+
 impl EnvMap {
     /// From `width * height` linear texels (row 0 = zenith); `rotation` (radians) turns the map
     /// about +z.
@@ -148,19 +192,21 @@ impl EnvMap {
         Vec3A::new(st * phi.cos(), st * phi.sin(), ct)
     }
 
-    fn uv_of(&self, d: Vec3A) -> (f32, f32) {
-        let theta = d.z.clamp(-1.0, 1.0).acos();
-        let phi = d.y.atan2(d.x) - self.rotation;
-        let u = (phi / (2.0 * PI)).rem_euclid(1.0);
-        (
-            u.min(1.0 - f32::EPSILON),
-            (theta / PI).min(1.0 - f32::EPSILON),
-        )
+    fn uv_of(&self, d: &EnvDir) -> (f32, f32) {
+        let phi = d.azimuth - self.rotation;
+        let u = rem_euclid_one(phi / (2.0 * PI));
+        (u.min(1.0 - f32::EPSILON), d.v)
     }
 
     /// Radiance arriving from direction `d` (unit, pointing away from the scene).
     #[inline]
     pub fn eval(&self, d: Vec3A) -> Vec3 {
+        self.eval_at(&EnvDir::new(d))
+    }
+
+    /// [`Self::eval`] for a direction whose angles are already known (the same bits).
+    #[inline]
+    pub fn eval_at(&self, d: &EnvDir) -> Vec3 {
         let (u, v) = self.uv_of(d);
         let iu = ((u * self.width as f32) as usize).min(self.width - 1);
         let iv = ((v * self.height as f32) as usize).min(self.height - 1);
@@ -219,13 +265,17 @@ impl EnvMap {
 
     /// Solid-angle density of [`Self::sample`] for direction `d`.
     pub fn pdf(&self, d: Vec3A) -> f32 {
+        self.pdf_at(&EnvDir::new(d))
+    }
+
+    /// [`Self::pdf`] for a direction whose angles are already known (the same bits).
+    pub fn pdf_at(&self, d: &EnvDir) -> f32 {
         let Some(dist) = &self.dist else { return 0.0 };
-        let (u, v) = self.uv_of(d);
-        let sin_t = (PI * v).sin();
-        if sin_t <= 0.0 {
+        if d.sin_t <= 0.0 {
             return 0.0;
         }
-        dist.pdf([u, v]) / (2.0 * PI * PI * sin_t)
+        let (u, v) = self.uv_of(d);
+        dist.pdf([u, v]) / (2.0 * PI * PI * d.sin_t)
     }
 
     /// Irradiance on a horizontal surface facing +z (sum over texels of L cos θ dω).
@@ -255,6 +305,104 @@ impl EnvMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rem_euclid_one_gives_the_library_bits() {
+        let mut xs = vec![
+            0.0f32,
+            -0.0,
+            1.0,
+            -1.0,
+            -2.0,
+            0.5,
+            -0.5,
+            1e-30,
+            -1e-30,
+            f32::EPSILON,
+            -f32::EPSILON,
+            0.999_999_94,
+            -0.999_999_94,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            -1.5e9,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        let mut s = 0x2468_ace1u32;
+        for _ in 0..200_000 {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            xs.push(f32::from_bits(s));
+            xs.push((s as f32 / u32::MAX as f32 - 0.5) * 3.0);
+        }
+        for x in xs {
+            let (a, b) = (rem_euclid_one(x), x.rem_euclid(1.0));
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "x = {x}: {a} vs {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn shared_angles_give_the_bits_of_looking_each_map_up_alone() {
+        // What eval and pdf computed before the angles were shared (inverse trigonometry per
+        // call, the library's rem_euclid): every image's bytes depend on these being equal.
+        let reference = |m: &EnvMap, d: Vec3A| -> (Vec3, f32) {
+            let theta = d.z.clamp(-1.0, 1.0).acos();
+            let phi = d.y.atan2(d.x) - m.rotation;
+            let u = (phi / (2.0 * PI)).rem_euclid(1.0).min(1.0 - f32::EPSILON);
+            let v = (theta / PI).min(1.0 - f32::EPSILON);
+            let iu = ((u * m.width as f32) as usize).min(m.width - 1);
+            let iv = ((v * m.height as f32) as usize).min(m.height - 1);
+            let sin_t = (PI * v).sin();
+            let pdf = match &m.dist {
+                Some(dist) if sin_t > 0.0 => dist.pdf([u, v]) / (2.0 * PI * PI * sin_t),
+                _ => 0.0,
+            };
+            (m.texels[iv * m.width + iu], pdf)
+        };
+        let base = EnvMap::from_fn(64, 32, |d| {
+            Vec3::new(
+                1.0 + 5.0 * d.x.max(0.0),
+                0.5 + d.y.abs(),
+                0.2 + d.z.max(0.0),
+            )
+        });
+        let maps = [
+            base.clone(),
+            EnvMap::new(64, 32, base.texels.clone(), 1.3),
+            EnvMap::new(64, 32, base.texels.clone(), -2.9),
+            EnvMap::black(),
+        ];
+        let mut rng = ballast_core::Rng::from_seed(11);
+        let mut dirs: Vec<Vec3A> = (0..50_000)
+            .map(|_| Vec3A::from(rng.unit_vector().map(|x| x as f32)))
+            .collect();
+        dirs.extend([
+            Vec3A::Z,
+            -Vec3A::Z,
+            Vec3A::X,
+            -Vec3A::X,
+            Vec3A::Y,
+            -Vec3A::Y,
+        ]);
+        for d in dirs {
+            let a = EnvDir::new(d);
+            for m in &maps {
+                let (l, p) = reference(m, d);
+                assert_eq!(
+                    m.eval_at(&a).to_array().map(f32::to_bits),
+                    l.to_array().map(f32::to_bits),
+                    "{d}"
+                );
+                assert_eq!(m.pdf_at(&a).to_bits(), p.to_bits(), "{d}");
+            }
+        }
+    }
 
     #[test]
     fn uniform_sky_irradiance_is_pi_times_radiance() {
