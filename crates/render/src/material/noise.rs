@@ -84,6 +84,14 @@ pub fn direction(seed: u32) -> Vec3A {
 }
 
 /// Simplex noise in about [-1, 1] (not rotated) and its analytic gradient.
+///
+/// Branch-free: which simplex of the cell holds the point is decided by three comparisons
+/// combined as masks, and corners beyond the kernel's reach add an exact zero instead of being
+/// skipped. Both choices were branches the CPU could not predict (the point falls in any of six
+/// simplices, and one to three of the four corners reach it), and every shading point evaluates
+/// about twenty of these. The values are the bits of the branching version
+/// (`tests::branching_simplex`): the same arithmetic in the same order, and adding +0 or -0 to a
+/// sum that starts at +0 leaves it unchanged.
 #[inline]
 pub fn simplex_grad(p: Vec3A, seed: u32) -> (f32, Vec3A) {
     const F3: f32 = 1.0 / 3.0;
@@ -92,21 +100,7 @@ pub fn simplex_grad(p: Vec3A, seed: u32) -> (f32, Vec3A) {
     let cell = (p + Vec3A::splat(s)).floor();
     let t = (cell.x + cell.y + cell.z) * G3;
     let d0 = p - (cell - Vec3A::splat(t));
-    let (o1, o2) = if d0.x >= d0.y {
-        if d0.y >= d0.z {
-            ([1, 0, 0], [1, 1, 0])
-        } else if d0.x >= d0.z {
-            ([1, 0, 0], [1, 0, 1])
-        } else {
-            ([0, 0, 1], [1, 0, 1])
-        }
-    } else if d0.y < d0.z {
-        ([0, 0, 1], [0, 1, 1])
-    } else if d0.x < d0.z {
-        ([0, 1, 0], [0, 1, 1])
-    } else {
-        ([0, 1, 0], [1, 1, 0])
-    };
+    let (o1, o2) = simplex_corners(d0);
     let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
     let off = |o: [i32; 3]| Vec3A::new(o[0] as f32, o[1] as f32, o[2] as f32);
     let corners = [
@@ -117,17 +111,34 @@ pub fn simplex_grad(p: Vec3A, seed: u32) -> (f32, Vec3A) {
     ];
     let (mut n, mut g) = (0.0f32, Vec3A::ZERO);
     for (o, d) in corners {
-        let t = 0.5 - d.length_squared();
-        if t > 0.0 {
-            let gr = gradient(i + o[0], j + o[1], k + o[2], seed);
-            let gd = gr.dot(d);
-            let t2 = t * t;
-            let t4 = t2 * t2;
-            n += t4 * gd;
-            g += gr * t4 - d * (8.0 * t * t2 * gd);
-        }
+        // max(t, 0): a corner out of reach contributes t⁴ = 0 times finite values.
+        let t = (0.5 - d.length_squared()).max(0.0);
+        let gr = gradient(i + o[0], j + o[1], k + o[2], seed);
+        let gd = gr.dot(d);
+        let t2 = t * t;
+        let t4 = t2 * t2;
+        n += t4 * gd;
+        g += gr * t4 - d * (8.0 * t * t2 * gd);
     }
     (SCALE * n, g * SCALE)
+}
+
+/// The second and third corners of the simplex that holds offset `d0` within its cell, as
+/// masks of the comparisons x >= y, y >= z, x >= z (ties broken as the usual six-way branch).
+#[inline]
+fn simplex_corners(d0: Vec3A) -> ([i32; 3], [i32; 3]) {
+    let a = d0.x >= d0.y;
+    let b = d0.y >= d0.z;
+    let c = d0.x >= d0.z;
+    let bit = |v: bool| v as i32;
+    (
+        [bit(a & (b | c)), bit(!a & b), bit(!b & !(a & c))],
+        [
+            bit(a | (b & c)),
+            bit(!a | b),
+            bit((a & !b) | (!a & !(b & c))),
+        ],
+    )
 }
 
 /// Rotated simplex noise mapped to [0, 1) (about 0.5 on average), lattice spacing about 1.
@@ -194,6 +205,115 @@ pub fn fbm(p: Vec3A, octaves: u32, seed: u32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The branching simplex noise that [`simplex_grad`] replaced, kept as its reference.
+    fn branching_simplex(p: Vec3A, seed: u32) -> (f32, Vec3A) {
+        const F3: f32 = 1.0 / 3.0;
+        const G3: f32 = 1.0 / 6.0;
+        let s = (p.x + p.y + p.z) * F3;
+        let cell = (p + Vec3A::splat(s)).floor();
+        let t = (cell.x + cell.y + cell.z) * G3;
+        let d0 = p - (cell - Vec3A::splat(t));
+        let (o1, o2) = if d0.x >= d0.y {
+            if d0.y >= d0.z {
+                ([1, 0, 0], [1, 1, 0])
+            } else if d0.x >= d0.z {
+                ([1, 0, 0], [1, 0, 1])
+            } else {
+                ([0, 0, 1], [1, 0, 1])
+            }
+        } else if d0.y < d0.z {
+            ([0, 0, 1], [0, 1, 1])
+        } else if d0.x < d0.z {
+            ([0, 1, 0], [0, 1, 1])
+        } else {
+            ([0, 1, 0], [1, 1, 0])
+        };
+        let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
+        let off = |o: [i32; 3]| Vec3A::new(o[0] as f32, o[1] as f32, o[2] as f32);
+        let corners = [
+            ([0, 0, 0], d0),
+            (o1, d0 - off(o1) + Vec3A::splat(G3)),
+            (o2, d0 - off(o2) + Vec3A::splat(2.0 * G3)),
+            ([1, 1, 1], d0 - Vec3A::splat(1.0 - 3.0 * G3)),
+        ];
+        let (mut n, mut g) = (0.0f32, Vec3A::ZERO);
+        for (o, d) in corners {
+            let t = 0.5 - d.length_squared();
+            if t > 0.0 {
+                let gr = gradient(i + o[0], j + o[1], k + o[2], seed);
+                let gd = gr.dot(d);
+                let t2 = t * t;
+                let t4 = t2 * t2;
+                n += t4 * gd;
+                g += gr * t4 - d * (8.0 * t * t2 * gd);
+            }
+        }
+        (SCALE * n, g * SCALE)
+    }
+
+    #[test]
+    fn branch_free_simplex_gives_the_bits_of_the_branching_one() {
+        let mut rng = ballast_core::Rng::from_seed(21);
+        let mut pts: Vec<Vec3A> = (0..1_000_000)
+            .map(|k| {
+                let scale = [0.01, 1.0, 30.0, 4000.0][k % 4];
+                Vec3A::new(
+                    rng.range(-scale, scale) as f32,
+                    rng.range(-scale, scale) as f32,
+                    rng.range(-scale, scale) as f32,
+                )
+            })
+            .collect();
+        // Lattice points, cell faces and the ties between the offset's components.
+        for a in -3..=3 {
+            for b in -3..=3 {
+                for c in -3..=3 {
+                    let v = Vec3A::new(a as f32, b as f32, c as f32);
+                    pts.extend([v, v * 0.5, v * (1.0 / 3.0), v * 0.25 + Vec3A::splat(0.125)]);
+                }
+            }
+        }
+        for p in pts {
+            for seed in [0u32, 0x9e37_79b9] {
+                let (n, g) = simplex_grad(p, seed);
+                let (rn, rg) = branching_simplex(p, seed);
+                assert_eq!(n.to_bits(), rn.to_bits(), "{p}");
+                assert_eq!(
+                    g.to_array().map(f32::to_bits),
+                    rg.to_array().map(f32::to_bits),
+                    "{p}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn simplex_corner_masks_are_the_six_way_branch() {
+        for x in [-1.0f32, 0.0, 1.0] {
+            for y in [-1.0f32, 0.0, 1.0] {
+                for z in [-1.0f32, 0.0, 1.0] {
+                    let d = Vec3A::new(x, y, z);
+                    let want = if d.x >= d.y {
+                        if d.y >= d.z {
+                            ([1, 0, 0], [1, 1, 0])
+                        } else if d.x >= d.z {
+                            ([1, 0, 0], [1, 0, 1])
+                        } else {
+                            ([0, 0, 1], [1, 0, 1])
+                        }
+                    } else if d.y < d.z {
+                        ([0, 0, 1], [0, 1, 1])
+                    } else if d.x < d.z {
+                        ([0, 1, 0], [0, 1, 1])
+                    } else {
+                        ([0, 1, 0], [1, 1, 0])
+                    };
+                    assert_eq!(simplex_corners(d), want, "{d}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn analytic_gradients_match_finite_differences() {
