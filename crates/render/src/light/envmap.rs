@@ -249,11 +249,14 @@ impl EnvMap {
     pub fn sample(&self, u: [f32; 2]) -> Option<(Vec3A, Vec3, f32)> {
         let dist = self.dist.as_ref()?;
         let ([su, sv], pdf_uv) = dist.sample(u);
-        let sin_t = (PI * sv).sin();
+        // One sine for the density and the direction: `sin_cos` is `(sin, cos)`, so these are
+        // the bits `sin` and `dir_of` give.
+        let (sin_t, cos_t) = (PI * sv).sin_cos();
         if pdf_uv <= 0.0 || sin_t <= 0.0 {
             return None;
         }
-        let d = Self::dir_of((su, sv), self.rotation);
+        let phi = 2.0 * PI * su + self.rotation;
+        let d = Vec3A::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t);
         let iu = ((su * self.width as f32) as usize).min(self.width - 1);
         let iv = ((sv * self.height as f32) as usize).min(self.height - 1);
         Some((
@@ -344,6 +347,34 @@ mod tests {
                 a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
                 "x = {x}: {a} vs {b}"
             );
+        }
+    }
+
+    #[test]
+    fn sampled_directions_are_the_bits_of_the_texel_mapping() {
+        let m = EnvMap::new(
+            64,
+            32,
+            EnvMap::from_fn(64, 32, |d| {
+                Vec3::splat(1.0 + 5.0 * d.x.max(0.0) + d.z.abs())
+            })
+            .texels,
+            0.7,
+        );
+        let dist = m.dist.as_ref().unwrap();
+        for k in 0..20_000 {
+            let u = [(k as f32 * 0.618_034).fract(), (k as f32 + 0.5) / 20_000.0];
+            let Some((d, _, pdf)) = m.sample(u) else {
+                continue;
+            };
+            let ([su, sv], pdf_uv) = dist.sample(u);
+            let want = EnvMap::dir_of((su, sv), m.rotation);
+            assert_eq!(
+                d.to_array().map(f32::to_bits),
+                want.to_array().map(f32::to_bits)
+            );
+            let want_pdf = pdf_uv / (2.0 * PI * PI * (PI * sv).sin());
+            assert_eq!(pdf.to_bits(), want_pdf.to_bits());
         }
     }
 
