@@ -94,33 +94,50 @@ pub fn direction(seed: u32) -> Vec3A {
 /// sum that starts at +0 leaves it unchanged.
 #[inline]
 pub fn simplex_grad(p: Vec3A, seed: u32) -> (f32, Vec3A) {
+    let (cell, d0) = skew(p);
+    let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
+    let mut sum = (0.0f32, Vec3A::ZERO);
+    for (o, d) in corners(d0, simplex_corners(d0)) {
+        // max(t, 0): a corner out of reach contributes t⁴ = 0 times finite values.
+        let t = (0.5 - d.length_squared()).max(0.0);
+        add_corner(&mut sum, t, d, gradient(i + o[0], j + o[1], k + o[2], seed));
+    }
+    (SCALE * sum.0, sum.1 * SCALE)
+}
+
+/// Adds a corner's kernel t⁴ (g · d) and its gradient to the running (value, gradient).
+#[inline]
+fn add_corner(sum: &mut (f32, Vec3A), t: f32, d: Vec3A, gr: Vec3A) {
+    let gd = gr.dot(d);
+    let t2 = t * t;
+    let t4 = t2 * t2;
+    sum.0 += t4 * gd;
+    sum.1 += gr * t4 - d * (8.0 * t * t2 * gd);
+}
+
+/// The lattice cell of `p` in the skewed frame and `p`'s offset from its first corner.
+#[inline]
+fn skew(p: Vec3A) -> (Vec3A, Vec3A) {
     const F3: f32 = 1.0 / 3.0;
-    const G3: f32 = 1.0 / 6.0;
     let s = (p.x + p.y + p.z) * F3;
     let cell = (p + Vec3A::splat(s)).floor();
     let t = (cell.x + cell.y + cell.z) * G3;
-    let d0 = p - (cell - Vec3A::splat(t));
-    let (o1, o2) = simplex_corners(d0);
-    let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
+    (cell, p - (cell - Vec3A::splat(t)))
+}
+
+const G3: f32 = 1.0 / 6.0;
+
+/// The four corners of the simplex (lattice offsets and the point's offsets from them), given
+/// its second and third corners.
+#[inline]
+fn corners(d0: Vec3A, (o1, o2): ([i32; 3], [i32; 3])) -> [([i32; 3], Vec3A); 4] {
     let off = |o: [i32; 3]| Vec3A::new(o[0] as f32, o[1] as f32, o[2] as f32);
-    let corners = [
+    [
         ([0, 0, 0], d0),
         (o1, d0 - off(o1) + Vec3A::splat(G3)),
         (o2, d0 - off(o2) + Vec3A::splat(2.0 * G3)),
         ([1, 1, 1], d0 - Vec3A::splat(1.0 - 3.0 * G3)),
-    ];
-    let (mut n, mut g) = (0.0f32, Vec3A::ZERO);
-    for (o, d) in corners {
-        // max(t, 0): a corner out of reach contributes t⁴ = 0 times finite values.
-        let t = (0.5 - d.length_squared()).max(0.0);
-        let gr = gradient(i + o[0], j + o[1], k + o[2], seed);
-        let gd = gr.dot(d);
-        let t2 = t * t;
-        let t4 = t2 * t2;
-        n += t4 * gd;
-        g += gr * t4 - d * (8.0 * t * t2 * gd);
-    }
-    (SCALE * n, g * SCALE)
+    ]
 }
 
 /// The second and third corners of the simplex that holds offset `d0` within its cell, as
@@ -208,13 +225,21 @@ mod tests {
 
     /// The branching simplex noise that [`simplex_grad`] replaced, kept as its reference.
     fn branching_simplex(p: Vec3A, seed: u32) -> (f32, Vec3A) {
-        const F3: f32 = 1.0 / 3.0;
-        const G3: f32 = 1.0 / 6.0;
-        let s = (p.x + p.y + p.z) * F3;
-        let cell = (p + Vec3A::splat(s)).floor();
-        let t = (cell.x + cell.y + cell.z) * G3;
-        let d0 = p - (cell - Vec3A::splat(t));
-        let (o1, o2) = if d0.x >= d0.y {
+        let (cell, d0) = skew(p);
+        let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
+        let mut sum = (0.0f32, Vec3A::ZERO);
+        for (o, d) in corners(d0, branching_corners(d0)) {
+            let t = 0.5 - d.length_squared();
+            if t > 0.0 {
+                add_corner(&mut sum, t, d, gradient(i + o[0], j + o[1], k + o[2], seed));
+            }
+        }
+        (SCALE * sum.0, sum.1 * SCALE)
+    }
+
+    /// The six-way branch that [`simplex_corners`] replaced.
+    fn branching_corners(d0: Vec3A) -> ([i32; 3], [i32; 3]) {
+        if d0.x >= d0.y {
             if d0.y >= d0.z {
                 ([1, 0, 0], [1, 1, 0])
             } else if d0.x >= d0.z {
@@ -228,28 +253,7 @@ mod tests {
             ([0, 1, 0], [0, 1, 1])
         } else {
             ([0, 1, 0], [1, 1, 0])
-        };
-        let (i, j, k) = (cell.x as i32, cell.y as i32, cell.z as i32);
-        let off = |o: [i32; 3]| Vec3A::new(o[0] as f32, o[1] as f32, o[2] as f32);
-        let corners = [
-            ([0, 0, 0], d0),
-            (o1, d0 - off(o1) + Vec3A::splat(G3)),
-            (o2, d0 - off(o2) + Vec3A::splat(2.0 * G3)),
-            ([1, 1, 1], d0 - Vec3A::splat(1.0 - 3.0 * G3)),
-        ];
-        let (mut n, mut g) = (0.0f32, Vec3A::ZERO);
-        for (o, d) in corners {
-            let t = 0.5 - d.length_squared();
-            if t > 0.0 {
-                let gr = gradient(i + o[0], j + o[1], k + o[2], seed);
-                let gd = gr.dot(d);
-                let t2 = t * t;
-                let t4 = t2 * t2;
-                n += t4 * gd;
-                g += gr * t4 - d * (8.0 * t * t2 * gd);
-            }
         }
-        (SCALE * n, g * SCALE)
     }
 
     #[test]
@@ -294,21 +298,7 @@ mod tests {
             for y in [-1.0f32, 0.0, 1.0] {
                 for z in [-1.0f32, 0.0, 1.0] {
                     let d = Vec3A::new(x, y, z);
-                    let want = if d.x >= d.y {
-                        if d.y >= d.z {
-                            ([1, 0, 0], [1, 1, 0])
-                        } else if d.x >= d.z {
-                            ([1, 0, 0], [1, 0, 1])
-                        } else {
-                            ([0, 0, 1], [1, 0, 1])
-                        }
-                    } else if d.y < d.z {
-                        ([0, 0, 1], [0, 1, 1])
-                    } else if d.x < d.z {
-                        ([0, 1, 0], [0, 1, 1])
-                    } else {
-                        ([0, 1, 0], [1, 1, 0])
-                    };
+                    let want = branching_corners(d);
                     assert_eq!(simplex_corners(d), want, "{d}");
                 }
             }
