@@ -186,9 +186,13 @@ impl EnvMap {
     }
 
     fn dir_of((u, v): (f32, f32), rotation: f32) -> Vec3A {
+        Self::dir_at(u, (PI * v).sin_cos(), rotation)
+    }
+
+    /// The direction at azimuth coordinate `u` and polar angle θ given as (sin θ, cos θ).
+    #[inline]
+    fn dir_at(u: f32, (st, ct): (f32, f32), rotation: f32) -> Vec3A {
         let phi = 2.0 * PI * u + rotation;
-        let theta = PI * v;
-        let (st, ct) = theta.sin_cos();
         Vec3A::new(st * phi.cos(), st * phi.sin(), ct)
     }
 
@@ -255,8 +259,7 @@ impl EnvMap {
         if pdf_uv <= 0.0 || sin_t <= 0.0 {
             return None;
         }
-        let phi = 2.0 * PI * su + self.rotation;
-        let d = Vec3A::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t);
+        let d = Self::dir_at(su, (sin_t, cos_t), self.rotation);
         let iu = ((su * self.width as f32) as usize).min(self.width - 1);
         let iv = ((sv * self.height as f32) as usize).min(self.height - 1);
         Some((

@@ -58,6 +58,9 @@ const ROTATION: Mat3A = Mat3A::from_cols_array(&[
 /// 400 000 samples reached at most 0.65 with this table and r² = 0.5; 105 gives 0.97.
 const SCALE: f32 = 105.0;
 
+/// The simplex lattice's unskewing factor in 3-D, (1 - 1/sqrt(4)) / 3.
+const G3: f32 = 1.0 / 6.0;
+
 #[inline]
 fn hash3(x: i32, y: i32, z: i32, seed: u32) -> u32 {
     let mut h = seed ^ 0x9e37_79b9;
@@ -124,8 +127,6 @@ fn skew(p: Vec3A) -> (Vec3A, Vec3A) {
     let t = (cell.x + cell.y + cell.z) * G3;
     (cell, p - (cell - Vec3A::splat(t)))
 }
-
-const G3: f32 = 1.0 / 6.0;
 
 /// The four corners of the simplex (lattice offsets and the point's offsets from them), given
 /// its second and third corners.
