@@ -13,6 +13,7 @@
 //! the last bits (hits agree to ~1e-6 relative in t); each is deterministic on its own, whatever
 //! the thread count. Render all shards of a dataset with the same backend.
 
+pub mod cwbvh;
 #[cfg(feature = "embree")]
 pub mod embree;
 pub mod height_field;

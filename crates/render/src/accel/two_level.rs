@@ -11,11 +11,11 @@ use glam::{Quat, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris};
 use obvhs::cwbvh::CwBvh;
-use obvhs::ray::RayHit;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
+use super::cwbvh;
 use super::height_field::HeightFieldAccel;
 use super::{Accel, Hit, Ray};
 use crate::geometry::{SceneGeometry, TopLevelRecords};
@@ -258,24 +258,21 @@ impl Accel for TwoLevelBvh {
         }
         let tmax = best.map_or(ray.tmax, |h| h.t);
         let r = obvhs::ray::Ray::new(ray.origin, ray.dir, 0.0, tmax);
-        let mut hit = RayHit::none();
-        self.tlas.ray_traverse(r, &mut hit, |wr, inst_id| {
-            let inst = &self.instances[inst_id];
+        cwbvh::closest(&self.tlas, r, |wr, inst_id| {
+            let inst = &self.instances[inst_id as usize];
             let blas = &self.blas[inst.shape as usize];
-            let lr = inst.local_ray(wr);
-            let mut lh = RayHit::none();
-            if blas
-                .bvh
-                .ray_traverse(lr, &mut lh, |lr2, tri| blas.triangle(tri).intersect(lr2))
-            {
-                best = Some(Hit {
-                    t: lh.t,
-                    instance: inst_id as u32,
-                    triangle: lh.primitive_id,
-                });
-                lh.t
-            } else {
-                f32::INFINITY
+            match cwbvh::closest(&blas.bvh, inst.local_ray(wr), |lr, tri| {
+                blas.triangle(tri as usize).intersect(lr)
+            }) {
+                Some((t, triangle)) => {
+                    best = Some(Hit {
+                        t,
+                        instance: inst_id,
+                        triangle,
+                    });
+                    t
+                }
+                None => f32::INFINITY,
             }
         });
         best
@@ -291,17 +288,15 @@ impl Accel for TwoLevelBvh {
             return false;
         }
         let r = obvhs::ray::Ray::new(ray.origin, ray.dir, 0.0, ray.tmax);
-        !self.tlas.ray_traverse_miss(r, |wr, inst_id| {
-            let inst = &self.instances[inst_id];
+        cwbvh::any(&self.tlas, r, |wr, inst_id| {
+            let inst = &self.instances[inst_id as usize];
             let blas = &self.blas[inst.shape as usize];
-            let lr = inst.local_ray(wr);
-            if blas
-                .bvh
-                .ray_traverse_miss(lr, |lr2, tri| blas.triangle(tri).intersect(lr2))
-            {
-                f32::INFINITY
-            } else {
+            if cwbvh::any(&blas.bvh, inst.local_ray(wr), |lr, tri| {
+                blas.triangle(tri as usize).intersect(lr)
+            }) {
                 0.0
+            } else {
+                f32::INFINITY
             }
         })
     }
