@@ -2,8 +2,9 @@
 //! feature, a GPU later) can replace the pure-Rust default without touching the integrator.
 //!
 //! The default, [`two_level::TwoLevelBvh`], is a two-level BVH on obvhs 0.4 compressed wide
-//! BVHs: one BLAS per library shape, shared by all its instances, and a TLAS over instance
-//! bounding boxes; rays are carried into a shape's frame by the instance's inverse similarity.
+//! BVHs (built by obvhs, traversed by [`cwbvh`]): one BLAS per library shape, shared by all its
+//! instances, and a TLAS over instance bounding boxes; rays are carried into a shape's frame by
+//! the instance's inverse similarity.
 //! With the cargo feature `embree`, [`embree::EmbreeAccel`] implements the same layout on
 //! Embree 3 and becomes the default; with the feature `gpu`, `BALLAST_ACCEL=gpu` renders the
 //! radiance on a GPU (`crate::gpu`); [`Backend`] picks one (environment `BALLAST_ACCEL`).

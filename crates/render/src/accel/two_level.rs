@@ -1,4 +1,5 @@
-//! Two-level BVH on obvhs CWBVH8 (pure Rust; the default backend).
+//! Two-level BVH on obvhs CWBVH8 (pure Rust; the default backend): obvhs builds the BVHs,
+//! [`super::cwbvh`] traverses them.
 //!
 //! Memory per instance: one 44-byte [`InstanceRecord`] plus its share of the TLAS (one 24-byte
 //! AABB during the build, about 80 / 8 bytes of CWBVH node after it), so 10 million grains cost
