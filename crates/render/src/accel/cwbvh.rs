@@ -9,12 +9,13 @@
 //! built without branches and the stack is left uninitialised. The box arithmetic is obvhs's,
 //! operation for operation (multiply then add, the same max / min order, the same epsilon), and
 //! the children are visited in the same order (Ylitie et al. 2017, the octant-sorted slots), so
-//! every hit, and every image, stays the same bytes (tests below and in `two_level`).
+//! every hit, and every image, stays the same bytes (tests below). Targets other than x86_64
+//! use obvhs's own node test.
 
 use std::mem::MaybeUninit;
 
-use obvhs::cwbvh::node::CwBvhNode;
-use obvhs::cwbvh::CwBvh;
+use obvhs::cwbvh::node::{extract_byte64, CwBvhNode};
+use obvhs::cwbvh::{firstbithigh, CwBvh};
 use obvhs::ray::Ray;
 
 /// obvhs's node-test epsilon (`cwbvh::node::EPSILON`, crate-private): the near end of every box
@@ -43,18 +44,24 @@ fn octant_inv4(d: glam::Vec3A) -> u32 {
 
 /// Per-child hit bits of `node` for `ray`, laid out as obvhs's `intersect_ray`: internal children
 /// in the high byte at their octant-sorted slot, leaves' unary primitive counts in the low 24 bits.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     let boxes = box_mask(node, ray);
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
     let mut hit_mask = 0u32;
     for j in 0..8 {
-        let child_bits = ((child_bits8 >> (8 * j)) as u32) & 0xff;
-        let bit_index = ((bit_index8 >> (8 * j)) as u32) & 0xff;
         let keep = ((boxes >> j) & 1).wrapping_neg();
-        hit_mask |= (child_bits << bit_index) & keep;
+        hit_mask |= (extract_byte64(child_bits8, j) << extract_byte64(bit_index8, j)) & keep;
     }
     hit_mask
+}
+
+/// obvhs's own node test where [`box_mask`]'s SSE2 is not available.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    node.intersect_ray(ray, oct_inv4)
 }
 
 /// Bit j set where the ray's [epsilon, tmax] interval meets child j's box.
@@ -121,34 +128,6 @@ fn box_mask(node: &CwBvhNode, ray: &Ray) -> u32 {
     }
 }
 
-/// Bit j set where the ray's [epsilon, tmax] interval meets child j's box (obvhs's scalar test,
-/// one child at a time, on targets without SSE2).
-#[cfg(not(target_arch = "x86_64"))]
-#[inline(always)]
-fn box_mask(node: &CwBvhNode, ray: &Ray) -> u32 {
-    let adj_dir_inv = node.compute_extent() * ray.inv_direction;
-    let adj_origin = (glam::Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
-    let mut mask = 0;
-    for j in 0..8 {
-        let near_far = |neg: bool, lo: &[u8; 8], hi: &[u8; 8]| {
-            if neg {
-                (hi[j] as f32, lo[j] as f32)
-            } else {
-                (lo[j] as f32, hi[j] as f32)
-            }
-        };
-        let (xn, xf) = near_far(ray.direction.x < 0.0, &node.child_min_x, &node.child_max_x);
-        let (yn, yf) = near_far(ray.direction.y < 0.0, &node.child_min_y, &node.child_max_y);
-        let (zn, zf) = near_far(ray.direction.z < 0.0, &node.child_min_z, &node.child_max_z);
-        let near = glam::Vec3A::new(xn, yn, zn) * adj_dir_inv + adj_origin;
-        let far = glam::Vec3A::new(xf, yf, zf) * adj_dir_inv + adj_origin;
-        let tmin = near.max_element().max(NODE_EPSILON);
-        let tmax = far.min_element().min(ray.tmax);
-        mask |= ((tmin <= tmax) as u32) << j;
-    }
-    mask
-}
-
 /// Walks `bvh` for `ray`, calling `primitive(ray, index)` (the leaf-order primitive index) for
 /// every primitive whose leaf box the ray meets; the callback may shorten `ray.tmax` and returns
 /// true to stop the walk.
@@ -167,7 +146,7 @@ fn walk(bvh: &CwBvh, ray: &mut Ray, mut primitive: impl FnMut(&mut Ray, u32) -> 
     let mut prims = EMPTY;
     loop {
         while prims.mask != 0 {
-            let i = 31 - prims.mask.leading_zeros();
+            let i = firstbithigh(prims.mask);
             prims.mask &= !(1 << i);
             if primitive(ray, prims.base + i) {
                 return;
@@ -175,7 +154,7 @@ fn walk(bvh: &CwBvh, ray: &mut Ray, mut primitive: impl FnMut(&mut Ray, u32) -> 
         }
         if nodes.mask & 0xff00_0000 != 0 {
             let hits_imask = nodes.mask;
-            let offset = 31 - hits_imask.leading_zeros();
+            let offset = firstbithigh(hits_imask);
             nodes.mask &= !(1 << offset);
             if nodes.mask & 0xff00_0000 != 0 {
                 stack[depth] = MaybeUninit::new(nodes);
