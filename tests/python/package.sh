@@ -40,7 +40,9 @@ MATURIN_PEP517_ARGS="--profile dev" "$src/bin/pip" install --quiet --disable-pip
 "$src/bin/python" -c "import ballast_synth as b, sys; assert b.gradation('fi23')['name']; assert b.__version__ == sys.argv[1].split()[-1], (b.__version__, sys.argv[1])" "$("$fresh/bin/ballast-synth" --version)"
 
 "$venv/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps "$wheel"
-cargo build --quiet -p ballast-synth
+# The binary `cargo test --workspace` built: `--workspace` resolves features as that build did
+# (`-p ballast-synth` would not, and would rebuild most of the tree).
+cargo build --quiet --workspace --bins
 BALLAST_CLI="$PWD/target/debug/ballast-synth" "$venv/bin/python" -m pytest -q -p no:cacheprovider \
   --basetemp=target/py/pytest tests/python/package
 
