@@ -1,17 +1,18 @@
 //! Low-discrepancy, deterministic per-pixel sampling.
 //!
-//! Each 2-D dimension pair of a pixel uses the R2 sequence (Roberts 2018, the generalised golden
-//! ratio: x_n = frac(0.5 + n * (1/g, 1/g^2)), g = 1.32471795...), *padded* the way pbrt pads its
-//! samplers: for every (pixel, dimension) the sample index is shuffled by a hash-keyed
-//! permutation of 0..spp and the point gets a hash-keyed Cranley–Patterson shift. So within one
-//! dimension pair the spp points of a pixel are well stratified, while different dimensions (and
-//! bounces) are decorrelated. Every value depends only on (seed, pixel, sample, dimension), never
-//! on the thread or the order of work: the image is identical whatever the thread count.
+//! Each 2-D dimension pair of a pixel uses the first two dimensions of the Sobol sequence (a
+//! (0, 2)-sequence: every aligned block of 2^m points has one point in each of the 2^m boxes of
+//! any dyadic shape), with a nested uniform (Owen) scramble per (pixel, dimension pair), *padded*
+//! the way pbrt-v4's `PaddedSobolSampler` pads: the sample index is shuffled by a hash-keyed
+//! permutation of 0..spp for every (pixel, dimension pair). So within one dimension pair the spp
+//! points of a pixel are stratified in every dyadic shape at once, while different dimensions
+//! (and bounces) are decorrelated. Every value depends only on (seed, pixel, sample, dimension),
+//! never on the thread or the order of work: the image is identical whatever the thread count.
 //! (No crate offers this small piece with a stable-output promise, hence written here.)
-
-/// 1/g and 1/g^2 for the plastic number g.
-const R2_A1: f64 = 0.754_877_666_246_692_7;
-const R2_A2: f64 = 0.569_840_290_998_053_2;
+//!
+//! It replaced padded R2 points (Roberts 2018) with a Cranley–Patterson shift, which are
+//! stratified in squares only roughly: at 64 spp the sun images' relMSE fell 4-36% and the sky
+//! images' 0-10%, for about 2% more CPU (BENCHMARKS.md, "Sobol points").
 
 /// A 64-bit finaliser (SplitMix64) used as the hash of (seed, pixel, dimension).
 #[inline]
@@ -96,7 +97,7 @@ impl PixelSampler {
     /// beforehand (adaptive sampling). Samples come in batches of `batch`; batch b takes the
     /// sequence points b * batch .. (b + 1) * batch, shuffled by a permutation of its own, so
     /// whenever a pixel stops after a whole batch its points of every dimension pair are a
-    /// prefix of the R2 sequence, stratified at that count (a prefix of one permutation of all
+    /// prefix of one scrambled Sobol sequence, stratified at that count (a prefix of one permutation of all
     /// `spp` points, [`Self::new`], is only a random subset). With `batch` >= the samples
     /// taken it is [`Self::new`] with `spp = batch`.
     pub fn progressive(seed: u64, pixel: u64, sample: u32, batch: u32) -> Self {
@@ -117,13 +118,14 @@ impl PixelSampler {
     pub fn get_2d(&mut self) -> [f32; 2] {
         let h = mix64(self.key ^ (self.dim as u64).wrapping_mul(0xd6e8_feb8_6659_fd93));
         self.dim += 1;
-        let idx = permute(self.sample, self.spp, (h ^ self.salt) as u32);
-        let n = self.base as f64 + idx as f64;
-        let sx = (h >> 32) as f64 / 4_294_967_296.0;
-        let sy = ((h >> 8) & 0xff_ffff) as f64 / 16_777_216.0;
-        let x = fract_pos(0.5 + R2_A1 * n + sx);
-        let y = fract_pos(0.5 + R2_A2 * n + sy);
-        [clamp_open(x as f32), clamp_open(y as f32)]
+        let n = self.base + permute(self.sample, self.spp, (h ^ self.salt) as u32);
+        // The scramble does not depend on the batch: a pixel's batches are consecutive blocks
+        // of one scrambled sequence, so any number of whole batches is stratified together.
+        let g = mix64(h ^ 0x5851_f42d_4c95_7f2d);
+        [
+            to_unit(owen_scramble(sobol_dim0(n), g as u32)),
+            to_unit(owen_scramble(sobol_dim1(n), (g >> 32) as u32)),
+        ]
     }
 
     /// The next 1-D value in [0, 1) (uses a whole dimension pair; kept simple).
@@ -133,36 +135,49 @@ impl PixelSampler {
     }
 }
 
-/// `x.fract()` for 0 <= x < 2^53 (here x < 2^33), without the libm `trunc` call that
-/// `f64::fract` is on a target without SSE4.1: the integer part converts exactly.
+/// First Sobol dimension (van der Corput in base 2) of point `n`, as 32 fraction bits.
 #[inline]
-fn fract_pos(x: f64) -> f64 {
-    x - (x as u64) as f64
+fn sobol_dim0(n: u32) -> u32 {
+    n.reverse_bits()
 }
 
-/// Keeps f32 rounding from producing exactly 1.0.
+/// Second Sobol dimension of point `n` (direction numbers v_k = v_{k-1} ^ v_{k-1} >> 1).
 #[inline]
-fn clamp_open(x: f32) -> f32 {
-    x.min(1.0 - f32::EPSILON / 2.0)
+fn sobol_dim1(mut n: u32) -> u32 {
+    let mut v = 1u32 << 31;
+    let mut r = 0;
+    while n != 0 {
+        if n & 1 != 0 {
+            r ^= v;
+        }
+        n >>= 1;
+        v ^= v >> 1;
+    }
+    r
+}
+
+/// A nested uniform (Owen) scramble of 32 fraction bits keyed by `seed`: the hash-based
+/// scrambler of Burley 2020 / pbrt-v4.
+#[inline]
+fn owen_scramble(v: u32, seed: u32) -> u32 {
+    let mut v = v.reverse_bits();
+    v ^= v.wrapping_mul(0x3d20_adea);
+    v = v.wrapping_add(seed);
+    v = v.wrapping_mul((seed >> 16) | 1);
+    v ^= v.wrapping_mul(0x0552_6c56);
+    v ^= v.wrapping_mul(0x53a2_2864);
+    v.reverse_bits()
+}
+
+/// 32 fraction bits to [0, 1) in f32 (rounded down to 24 bits, so never 1).
+#[inline]
+fn to_unit(v: u32) -> f32 {
+    (v >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fract_pos_is_fract_over_the_sampler_range() {
-        let mut s = 0x9e37_79b9_7f4a_7c15u64;
-        for _ in 0..100_000 {
-            s = mix64(s);
-            // The sampler's arguments: 0.5 + a * n + shift, n below 2^32.
-            let x = 0.5 + R2_A1 * (s >> 32) as f64 + (s & 0xffff_ffff) as f64 / 4_294_967_296.0;
-            assert_eq!(fract_pos(x).to_bits(), x.fract().to_bits(), "x = {x}");
-        }
-        for x in [0.0, 0.5, 1.0, 1.5, 4_294_967_295.999, 9.007e15] {
-            assert_eq!(fract_pos(x).to_bits(), x.fract().to_bits(), "x = {x}");
-        }
-    }
 
     #[test]
     fn permutation_is_a_bijection_for_every_size() {
@@ -179,28 +194,12 @@ mod tests {
     }
 
     #[test]
-    fn one_pixel_dimension_is_stratified_better_than_random() {
-        // 64 points of one dimension pair: every cell of an 8 x 8 grid should be close to one
-        // point; count empty cells (iid uniform leaves about 64 * (63/64)^64 = 23 empty).
-        let spp = 64;
-        let mut cells = [0u32; 64];
-        for s in 0..spp {
-            let mut smp = PixelSampler::new(7, 12345, s, spp);
-            smp.get_2d();
-            let [x, y] = smp.get_2d();
-            cells[(y * 8.0) as usize * 8 + (x * 8.0) as usize] += 1;
-        }
-        let empty = cells.iter().filter(|&&c| c == 0).count();
-        assert!(empty <= 12, "{empty} of 64 cells empty");
-    }
-
-    #[test]
     fn progressive_prefixes_are_stratified_where_a_prefix_of_one_permutation_is_not() {
         // A pixel that stops after 16 of at most 64 samples: count the empty cells of a 4 x 4
         // grid of one dimension pair over many pixels. Progressive batches of 16 hold the first
         // 16 or 32 sequence points; the first 16 of a 64-point permutation are a random subset
-        // (iid uniform points leave 16 * (15/16)^16 = 5.7 of 16 cells empty on average; 16 R2 points
-        // leave about 2, R2 not being a (0, 4, 2)-net).
+        // (iid uniform points leave 16 * (15/16)^16 = 5.7 of 16 cells empty on average; 16 or 32
+        // points of a scrambled (0, 2)-sequence leave none).
         let empty = |point: &dyn Fn(u64, u32) -> [f32; 2], n: u32| -> f64 {
             let mut total = 0;
             for pixel in 0..200u64 {
@@ -220,15 +219,65 @@ mod tests {
         let prog = |p: u64, s: u32| dim1(PixelSampler::progressive(9, p, s, 16));
         let prefix = |p: u64, s: u32| dim1(PixelSampler::new(9, p, s, 64));
         let (e_prog, e_prefix) = (empty(&prog, 16), empty(&prefix, 16));
-        assert!(e_prog < 2.5 && e_prefix > 4.0, "{e_prog} {e_prefix}");
+        assert!(e_prog == 0.0 && e_prefix > 4.0, "{e_prog} {e_prefix}");
         // After two batches (32 points) still far better than 32 of the 64-point permutation.
         let (p32, q32) = (empty(&prog, 32), empty(&prefix, 32));
-        assert!(p32 < 0.5 * q32, "{p32} {q32}");
+        assert!(p32 == 0.0 && q32 > 0.5, "{p32} {q32}");
         // The first batch is the fixed-spp sampler.
         for s in 0..16 {
             let mut a = PixelSampler::progressive(3, 5, s, 16);
             let mut b = PixelSampler::new(3, 5, s, 16);
             assert_eq!((a.get_2d(), a.get_2d()), (b.get_2d(), b.get_2d()));
+        }
+    }
+
+    #[test]
+    fn every_power_of_two_block_is_a_net_in_every_dyadic_shape() {
+        // 2^m consecutive points (a batch, or a pixel's spp when a power of two) put exactly one
+        // point in each box of every 2^a x 2^(m-a) grid: what stratifies pixel areas, light
+        // directions and bounces alike. The scramble and the shuffle must keep it.
+        for m in 0..=8u32 {
+            let n = 1u32 << m;
+            for (pixel, base) in [(1u64, 0u32), (77, 3 * n)] {
+                let key = mix64(mix64(pixel) ^ 11);
+                for dim in 0..3u64 {
+                    let h = mix64(key ^ dim.wrapping_mul(0xd6e8_feb8_6659_fd93));
+                    let g = mix64(h ^ 0x5851_f42d_4c95_7f2d);
+                    let pts: Vec<[f32; 2]> = (base..base + n)
+                        .map(|i| {
+                            [
+                                to_unit(owen_scramble(sobol_dim0(i), g as u32)),
+                                to_unit(owen_scramble(sobol_dim1(i), (g >> 32) as u32)),
+                            ]
+                        })
+                        .collect();
+                    for a in 0..=m {
+                        let (nx, ny) = ((1u32 << a) as f32, (1u32 << (m - a)) as f32);
+                        let mut seen = vec![false; n as usize];
+                        for [x, y] in &pts {
+                            assert!((0.0..1.0).contains(x) && (0.0..1.0).contains(y));
+                            let c = (y * ny) as usize * (1 << a) + (x * nx) as usize;
+                            assert!(!seen[c], "m={m} a={a}: two points in box {c}");
+                            seen[c] = true;
+                        }
+                    }
+                }
+            }
+        }
+        // And the sampler's own points of one pixel at 64 spp, in its shuffled order: one in
+        // each cell of an 8 x 8 grid in every dimension pair (iid uniform points leave about
+        // 64 x (63/64)^64 = 23 cells empty).
+        for dim in 0..4 {
+            let mut cells = [0u32; 64];
+            for s in 0..64 {
+                let mut smp = PixelSampler::new(5, 4321, s, 64);
+                let [x, y] = (0..=dim).map(|_| smp.get_2d()).last().unwrap();
+                cells[(y * 8.0) as usize * 8 + (x * 8.0) as usize] += 1;
+            }
+            assert!(
+                cells.iter().all(|&c| c == 1),
+                "dimension pair {dim}: {cells:?}"
+            );
         }
     }
 

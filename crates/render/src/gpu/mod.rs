@@ -18,10 +18,10 @@
 //! seconds on long renders.
 //!
 //! Determinism: a sample's random numbers are a function of (seed, pixel, sample, dimension)
-//! (the CPU's padded R2 scheme, stratified per pixel, in 32-bit arithmetic: trace.wgsl) and
-//! each pixel's sums are added in sample order by one invocation, so the same seed gives the
-//! same bytes on the same adapter and driver (`scene.json` records both). The device's
-//! arithmetic differs from the CPU's (fused multiply-adds, transcendental functions, f32
+//! (the CPU's padded, scrambled Sobol points, stratified per pixel, in 32-bit arithmetic:
+//! trace.wgsl) and each pixel's sums are added in sample order by one invocation, so the same
+//! seed gives the same bytes on the same adapter and driver (`scene.json` records both). The
+//! device's arithmetic differs from the CPU's (fused multiply-adds, transcendental functions, f32
 //! camera), and its hashes differ from the CPU sampler's 64-bit ones, so GPU and CPU images
 //! agree statistically, not in bytes.
 //!

@@ -107,12 +107,11 @@ struct Params {
 // ---- random numbers: a pure function of (seed, pixel, sample, dimension) ----
 //
 // The CPU sampler's scheme (sampler.rs): each 2-D dimension pair of a pixel takes the points
-// 0..spp of the R2 sequence, x_n = frac(0.5 + n (1/g, 1/g^2)), in an order shuffled per
-// (pixel, dimension) and with a Cranley-Patterson shift per (pixel, dimension), so the spp
-// points of a pixel are stratified in every pair while pairs stay decorrelated. WGSL has no
-// 64-bit integers or f64, so the hashes are 32-bit and the fractions are taken in 0.32 fixed
-// point, where u32 multiplication wraps exactly as frac does: the values differ from the CPU's,
-// their stratification does not.
+// 0..spp of the first two Sobol dimensions, in an order shuffled per (pixel, dimension) and
+// with a nested uniform (Owen) scramble per (pixel, dimension), so the spp points of a pixel are
+// stratified in every dyadic shape of every pair while pairs stay decorrelated. WGSL has no
+// 64-bit integers, so the hashes are 32-bit: the values differ from the CPU's, their
+// stratification does not.
 
 fn hash(x0: u32) -> u32 {
     // lowbias32 (Wellons): a well-mixing 32-bit integer hash.
@@ -125,9 +124,34 @@ fn hash(x0: u32) -> u32 {
     return x;
 }
 
-// 1/g and 1/g^2 of the plastic number g in 0.32 fixed point.
-const R2_A1: u32 = 3242174889u;
-const R2_A2: u32 = 2447445414u;
+// The second Sobol dimension of point n as 32 fraction bits (the first is reverseBits(n)).
+fn sobol_dim1(n0: u32) -> u32 {
+    var n = n0;
+    var v = 0x80000000u;
+    var r = 0u;
+    loop {
+        if n == 0u {
+            break;
+        }
+        if (n & 1u) != 0u {
+            r ^= v;
+        }
+        n >>= 1u;
+        v ^= v >> 1u;
+    }
+    return r;
+}
+
+// sampler.rs's `owen_scramble`: the hash-based nested uniform scramble (Burley 2020, pbrt-v4).
+fn owen_scramble(v0: u32, seed: u32) -> u32 {
+    var v = reverseBits(v0);
+    v ^= v * 0x3d20adeau;
+    v += seed;
+    v *= (seed >> 16u) | 1u;
+    v ^= v * 0x05526c56u;
+    v ^= v * 0x53a22864u;
+    return reverseBits(v);
+}
 
 struct Rng {
     key: u32,
@@ -183,8 +207,8 @@ fn rng_2d(r: ptr<function, Rng>) -> vec2f {
     let h = hash((*r).key ^ hash((*r).dim * 0x85ebca6bu + 0x68e31da4u));
     (*r).dim += 1u;
     let idx = permute((*r).sample, max(params.spp, 1u), h);
-    let fx = idx * R2_A1 + hash(h ^ 0x2c1b3c6du) + 0x80000000u;
-    let fy = idx * R2_A2 + hash(h ^ 0x297a2d39u) + 0x80000000u;
+    let fx = owen_scramble(reverseBits(idx), hash(h ^ 0x2c1b3c6du));
+    let fy = owen_scramble(sobol_dim1(idx), hash(h ^ 0x297a2d39u));
     return vec2f(f32(fx >> 8u), f32(fy >> 8u)) * (1.0 / 16777216.0);
 }
 
