@@ -12,7 +12,7 @@
 //!
 //! It replaced padded R2 points (Roberts 2018) with a Cranley–Patterson shift, which are
 //! stratified in squares only roughly: at 64 spp the sun images' relMSE fell 4-36% and the sky
-//! images' 0-10%, for about 2% more CPU (BENCHMARKS.md, "Sobol points").
+//! images' 0-9%, at no CPU cost the machine resolves (BENCHMARKS.md, "Sobol points").
 
 /// A 64-bit finaliser (SplitMix64) used as the hash of (seed, pixel, dimension).
 #[inline]
@@ -97,9 +97,9 @@ impl PixelSampler {
     /// beforehand (adaptive sampling). Samples come in batches of `batch`; batch b takes the
     /// sequence points b * batch .. (b + 1) * batch, shuffled by a permutation of its own, so
     /// whenever a pixel stops after a whole batch its points of every dimension pair are a
-    /// prefix of one scrambled Sobol sequence, stratified at that count (a prefix of one permutation of all
-    /// `spp` points, [`Self::new`], is only a random subset). With `batch` >= the samples
-    /// taken it is [`Self::new`] with `spp = batch`.
+    /// prefix of one scrambled Sobol sequence, stratified at that count (a prefix of one
+    /// permutation of all `spp` points, [`Self::new`], is only a random subset). With a
+    /// `batch` of at least the samples taken it is [`Self::new`] with `spp = batch`.
     pub fn progressive(seed: u64, pixel: u64, sample: u32, batch: u32) -> Self {
         let batch = batch.max(1);
         let b = sample / batch;
