@@ -121,11 +121,7 @@ impl PixelSampler {
         let n = self.base + permute(self.sample, self.spp, (h ^ self.salt) as u32);
         // The scramble does not depend on the batch: a pixel's batches are consecutive blocks
         // of one scrambled sequence, so any number of whole batches is stratified together.
-        let g = mix64(h ^ 0x5851_f42d_4c95_7f2d);
-        [
-            to_unit(owen_scramble(sobol_dim0(n), g as u32)),
-            to_unit(owen_scramble(sobol_dim1(n), (g >> 32) as u32)),
-        ]
+        scrambled_sobol(n, mix64(h ^ 0x5851_f42d_4c95_7f2d))
     }
 
     /// The next 1-D value in [0, 1) (uses a whole dimension pair; kept simple).
@@ -133,6 +129,15 @@ impl PixelSampler {
     pub fn get_1d(&mut self) -> f32 {
         self.get_2d()[0]
     }
+}
+
+/// Point `n` of the first two Sobol dimensions, each Owen-scrambled by one half of `key`.
+#[inline]
+fn scrambled_sobol(n: u32, key: u64) -> [f32; 2] {
+    [
+        to_unit(owen_scramble(sobol_dim0(n), key as u32)),
+        to_unit(owen_scramble(sobol_dim1(n), (key >> 32) as u32)),
+    ]
 }
 
 /// First Sobol dimension (van der Corput in base 2) of point `n`, as 32 fraction bits.
@@ -238,19 +243,11 @@ mod tests {
         // directions and bounces alike. The scramble and the shuffle must keep it.
         for m in 0..=8u32 {
             let n = 1u32 << m;
-            for (pixel, base) in [(1u64, 0u32), (77, 3 * n)] {
-                let key = mix64(mix64(pixel) ^ 11);
-                for dim in 0..3u64 {
-                    let h = mix64(key ^ dim.wrapping_mul(0xd6e8_feb8_6659_fd93));
-                    let g = mix64(h ^ 0x5851_f42d_4c95_7f2d);
-                    let pts: Vec<[f32; 2]> = (base..base + n)
-                        .map(|i| {
-                            [
-                                to_unit(owen_scramble(sobol_dim0(i), g as u32)),
-                                to_unit(owen_scramble(sobol_dim1(i), (g >> 32) as u32)),
-                            ]
-                        })
-                        .collect();
+            for (seed, base) in [(1u64, 0u32), (77, 3 * n)] {
+                for k in 0..3u64 {
+                    let key = mix64(mix64(seed) ^ k);
+                    let pts: Vec<[f32; 2]> =
+                        (base..base + n).map(|i| scrambled_sobol(i, key)).collect();
                     for a in 0..=m {
                         let (nx, ny) = ((1u32 << a) as f32, (1u32 << (m - a)) as f32);
                         let mut seen = vec![false; n as usize];
