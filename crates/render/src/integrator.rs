@@ -118,8 +118,24 @@ fn spawn(p: Vec3A, ng: Vec3A, d: Vec3A) -> Vec3A {
     p + ng * if d.dot(ng) > 0.0 { eps } else { -eps }
 }
 
-/// Traces one camera sample and adds its radiance under each of `lights` to `out[k]`.
-/// Returns the number of rays cast.
+/// What a camera sample's first vertex looked like: the denoiser's guides
+/// ([`crate::denoise`]), averaged over a pixel's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FirstHit {
+    /// Albedo at the first hit; one for a camera ray that escapes (the sky it sees is its
+    /// radiance as it is).
+    pub albedo: Vec3,
+    /// Shading normal at the first hit (world, unit, facing the camera); zero for an escape.
+    pub normal: Vec3,
+    /// Bit k: lighting k's first-vertex light sample was of its sun, so bit k of `sun_lit` says
+    /// something (lightings past the 32nd are not recorded).
+    pub sun_sampled: u32,
+    /// Bit k: that sample reached the sun (facing it and unoccluded).
+    pub sun_lit: u32,
+}
+
+/// Traces one camera sample and adds its radiance under each of `lights` to `out[k]`; its first
+/// vertex's albedo and normal go to `first`. Returns the number of rays cast.
 pub fn trace_sample(
     scene: &PreparedScene,
     lights: &[LightSetup],
@@ -127,6 +143,7 @@ pub fn trace_sample(
     sampler: &mut PixelSampler,
     settings: &PathSettings,
     out: &mut [Vec3],
+    first: &mut FirstHit,
 ) -> u64 {
     let acc = scene.accel();
     let mut rays = 0u64;
@@ -136,6 +153,14 @@ pub fn trace_sample(
     for depth in 0..settings.max_depth {
         rays += 1;
         let Some(hit) = acc.intersect(&ray) else {
+            if depth == 0 {
+                *first = FirstHit {
+                    albedo: Vec3::ONE,
+                    normal: Vec3::ZERO,
+                    sun_sampled: u32::MAX,
+                    sun_lit: u32::MAX,
+                };
+            }
             let d = ray.dir.normalize();
             let angles = EnvDir::new(d);
             for (k, l) in lights.iter().enumerate() {
@@ -163,6 +188,14 @@ pub fn trace_sample(
         let wo = -ray.dir.normalize();
         // A bump normal facing away from the viewer would make the BSDF black: fall back.
         let ns = if s.ns.dot(wo) > 0.0 { s.ns } else { s.ng };
+        if depth == 0 {
+            *first = FirstHit {
+                albedo: s.albedo,
+                normal: Vec3::from(ns),
+                sun_sampled: 0,
+                sun_lit: 0,
+            };
+        }
         let frame = Frame::from_z(ns);
         let wo_l = frame.to_local(wo);
         let bsdf = OrenNayar::new(s.albedo, s.roughness);
@@ -175,16 +208,19 @@ pub fn trace_sample(
             // One shadow ray per vertex and lighting: the sun or the sky, chosen with
             // probability `sun_probability` (its share of the irradiance), as Cycles does.
             let ps = l.sun_probability;
+            let bit = if depth == 0 && k < 32 { 1u32 << k } else { 0 };
             if u_sel < ps {
                 let sun = l.sun.as_ref().expect("sun_probability > 0 implies a sun");
                 let (wi, pdf) = sun.sample(u_sun);
                 let pdf = pdf * ps;
+                first.sun_sampled |= bit;
                 if wi.dot(s.ng) > 0.0 {
                     let wi_l = frame.to_local(wi);
                     let f = bsdf.eval(wo_l, wi_l);
                     if f != Vec3::ZERO {
                         rays += 1;
                         if !acc.occluded(&Ray::new(spawn(s.p, s.ng, wi), wi, f32::INFINITY)) {
+                            first.sun_lit |= bit;
                             let w = power_heuristic(pdf, bsdf.pdf(wo_l, wi_l));
                             out[k] += beta * f * wi_l.z * sun.radiance * (w / pdf);
                         }

@@ -201,6 +201,7 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
         path: job.path,
         threads: job.threads,
         adaptive: job.adaptive,
+        guides: false,
     };
     let cams = job.views.cameras(&scene, job.resolution);
     let mut files = Vec::new();

@@ -13,6 +13,7 @@
 //! | [`material`] | rough diffuse rock (Oren–Nayar), bump, procedural rock looks, triplanar image textures, texture mixing |
 //! | [`integrator`] | unidirectional path tracing, NEE + MIS, Russian roulette, several lightings per path |
 //! | [`film`], [`tonemap`] | accumulation, exposure and tone curve to 8-bit sRGB, linear EXR |
+//! | [`denoise`] | opt-in non-local-means denoiser guided by albedo and normal (an extra output) |
 //! | [`quality`] | relative MSE against a reference (quality benchmark, adaptive sampling) |
 //! | [`passes`] | exact instance id, depth and normal from the pixel-centre camera ray |
 //! | [`output`] | file writers (PNG, EXR, camera JSON) |
@@ -51,6 +52,7 @@
 
 pub mod accel;
 pub mod camera;
+pub mod denoise;
 pub mod error;
 pub mod film;
 pub mod geometry;

@@ -140,33 +140,32 @@ pub fn write_all(
     write_all_photo(out, camera, dir, suffix, linear_exr, &photos)
 }
 
-/// [`write_all`] with each image developed by [`crate::photo::develop`] with its entry of
-/// `photos` (one per image of `out`); the linear EXRs and the passes are written as rendered.
-pub fn write_all_photo(
-    out: &RenderOutput,
+/// Writes each named film as `rgb_<name><suffix>.png`, developed by [`crate::photo::develop`]
+/// with its entry of `photos` (`depth`: the view's depth pass), and as `rgb_<name><suffix>.exr`
+/// (linear) with `linear_exr`. Returns the paths written.
+pub fn write_photos(
+    images: &[(String, Film)],
+    depth: &[f32],
     camera: &Camera,
     dir: &Path,
     suffix: &str,
     linear_exr: bool,
     photos: &[Photo],
 ) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).map_err(|e| werr(dir, e))?;
-    if photos.len() != out.images.len() {
+    if photos.len() != images.len() {
         return Err(werr(
             dir,
             format!(
                 "{} photo settings for {} images",
                 photos.len(),
-                out.images.len()
+                images.len()
             ),
         ));
     }
     let mut written = Vec::new();
-    // Check ids first so a refused scene writes nothing misleading.
-    let inst = instance_png(&out.passes)?;
-    for ((name, film), photo) in out.images.iter().zip(photos) {
+    for ((name, film), photo) in images.iter().zip(photos) {
         let p = dir.join(format!("rgb_{name}{suffix}.png"));
-        develop(film, &out.passes.depth, camera, photo)
+        develop(film, depth, camera, photo)
             .map_err(|e| werr(&p, e))?
             .save(&p)
             .map_err(|e| werr(&p, e))?;
@@ -178,6 +177,31 @@ pub fn write_all_photo(
             written.push(p);
         }
     }
+    Ok(written)
+}
+
+/// [`write_all`] with each image developed by [`crate::photo::develop`] with its entry of
+/// `photos` (one per image of `out`); the linear EXRs and the passes are written as rendered.
+pub fn write_all_photo(
+    out: &RenderOutput,
+    camera: &Camera,
+    dir: &Path,
+    suffix: &str,
+    linear_exr: bool,
+    photos: &[Photo],
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| werr(dir, e))?;
+    // Check ids first so a refused scene writes nothing misleading.
+    let inst = instance_png(&out.passes)?;
+    let mut written = write_photos(
+        &out.images,
+        &out.passes.depth,
+        camera,
+        dir,
+        suffix,
+        linear_exr,
+        photos,
+    )?;
     let p = dir.join(format!("instance{suffix}.png"));
     inst.save(&p).map_err(|e| werr(&p, e))?;
     written.push(p);

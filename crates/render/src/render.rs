@@ -8,9 +8,10 @@ use rayon::prelude::*;
 
 use crate::accel::{Accel, Backend, TwoLevelBvh};
 use crate::camera::Camera;
+use crate::denoise::Guides;
 use crate::film::Film;
 use crate::geometry::SceneGeometry;
-use crate::integrator::{trace_sample, PathSettings};
+use crate::integrator::{trace_sample, FirstHit, PathSettings};
 use crate::light::{LightSetup, LightingSpec};
 use crate::material::PreparedMaterial;
 use crate::passes::{render_passes, Passes};
@@ -185,6 +186,11 @@ pub struct RenderSettings {
     pub threads: usize,
     /// Adaptive sampling; `None` = every pixel takes `spp` samples.
     pub adaptive: Option<Adaptive>,
+    /// Also gather the denoiser's guides ([`Guides`]: each pixel's mean first-hit albedo and
+    /// normal, and per lighting its sample variance and sun visibility), for
+    /// [`crate::denoise`]. Off by default: they cost memory (22 floats a pixel with four
+    /// lightings, 550 MB at 2500 x 2500), not rays; the images are the same bytes either way.
+    pub guides: bool,
 }
 
 impl Default for RenderSettings {
@@ -195,6 +201,7 @@ impl Default for RenderSettings {
             path: PathSettings::default(),
             threads: 0,
             adaptive: None,
+            guides: false,
         }
     }
 }
@@ -234,6 +241,10 @@ pub struct RenderStats {
     pub pass_seconds: f64,
     /// Camera samples traced (the sum of every pixel's samples; shared by all lightings).
     pub samples: u64,
+    /// Wall-clock seconds of the denoised copies, when they were asked for
+    /// ([`crate::denoise`]; set by the caller that denoises).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub denoise_seconds: Option<f64>,
 }
 
 /// What [`render`] produces.
@@ -246,6 +257,8 @@ pub struct RenderOutput {
     pub stats: RenderStats,
     /// Samples each pixel took, row-major (all equal to `spp` without adaptive sampling).
     pub samples_per_pixel: Vec<u32>,
+    /// The denoiser's guides, when [`RenderSettings::guides`] asked for them.
+    pub guides: Option<Guides>,
 }
 
 /// A rectangle of a camera's pixels: columns `x0..x0 + width`, rows `y0..y0 + height`.
@@ -271,6 +284,8 @@ pub struct WindowOutput {
     pub rays: u64,
     /// Camera samples traced (sum over the window's pixels).
     pub samples: u64,
+    /// The denoiser's guides of the window, when [`RenderSettings::guides`] asked for them.
+    pub guides: Option<Guides>,
 }
 
 /// Renders `lightings` of `scene` from `camera` (see [`crate::integrator`] for how lightings
@@ -343,8 +358,10 @@ pub fn render_setups(
             seconds,
             pass_seconds,
             samples: win.samples,
+            denoise_seconds: None,
         },
         samples_per_pixel: win.samples_per_pixel,
+        guides: win.guides,
     })
 }
 
@@ -408,6 +425,19 @@ impl PixelMoments {
         }
     }
 
+    /// Lighting `k`'s estimated variance of the mean of `n` samples, per channel.
+    fn variance_of_mean(&self, k: usize, n: u32) -> Vec3 {
+        let n = n as f64;
+        let mut v = [0f32; 3];
+        if n > 1.0 {
+            for (c, v) in v.iter_mut().enumerate() {
+                let m = self.sum[k][c] / n;
+                *v = (((self.sum_sq[k][c] - n * m * m) / (n - 1.0)).max(0.0) / n) as f32;
+            }
+        }
+        Vec3::from_array(v)
+    }
+
     /// Whether every lighting's estimated relative standard error after `n` samples is below
     /// `threshold` (see [`Adaptive`]).
     fn converged(&self, n: u32, threshold: f32) -> bool {
@@ -425,6 +455,16 @@ impl PixelMoments {
     }
 }
 
+/// One row of [`trace_rect`]: per pixel the lightings' means, the sample count and, with
+/// guides, the mean first hit and the lightings' variances of the mean.
+struct TracedRow {
+    means: Vec<Vec3>,
+    counts: Vec<u32>,
+    first: Vec<FirstHit>,
+    variance: Vec<Vec3>,
+    visibility: Vec<f32>,
+}
+
 /// Traces the RGB samples of `rect` (inside the caller's rayon pool).
 fn trace_rect(
     scene: &PreparedScene,
@@ -439,25 +479,50 @@ fn trace_rect(
         .iter()
         .map(|l| crate::tonemap::exposure(l.horizontal_irradiance(), 0.0))
         .collect();
+    let unit = vec![1.0f32; nl];
+    let guides = settings.guides;
     let rays = AtomicU64::new(0);
     // Rows are independent; each pixel's value depends only on (seed, pixel, sample), its
     // samples are summed in order, and the adaptive stop looks at nothing but them, so the
     // result is the same for any thread count.
-    let rows: Vec<(Vec<Vec3>, Vec<u32>)> = (0..h)
+    let rows: Vec<TracedRow> = (0..h)
         .into_par_iter()
         .map(|ry| {
             let y = rect.y0 as usize + ry;
-            let mut row = vec![Vec3::ZERO; w * nl];
-            let mut counts = vec![0u32; w];
+            let mut row = TracedRow {
+                means: vec![Vec3::ZERO; w * nl],
+                counts: vec![0u32; w],
+                first: if guides {
+                    vec![FirstHit::default(); w]
+                } else {
+                    Vec::new()
+                },
+                variance: if guides {
+                    vec![Vec3::ZERO; w * nl]
+                } else {
+                    Vec::new()
+                },
+                visibility: if guides {
+                    vec![0.0; w * nl]
+                } else {
+                    Vec::new()
+                },
+            };
+            // Per lighting: first-vertex sun samples, and those that reached the sun.
+            let mut sun_counts = vec![[0u32; 2]; nl];
             let mut acc = vec![Vec3::ZERO; nl];
             let mut one = vec![Vec3::ZERO; nl];
             let mut moments = PixelMoments::new(nl);
+            let mut raw = PixelMoments::new(nl);
             let mut row_rays = 0u64;
             for rx in 0..w {
                 let x = rect.x0 as usize + rx;
                 let pixel = (y * camera.width as usize + x) as u64;
                 acc.iter_mut().for_each(|a| *a = Vec3::ZERO);
                 moments.clear();
+                raw.clear();
+                let (mut albedo, mut normal) = (Vec3::ZERO, Vec3::ZERO);
+                sun_counts.iter_mut().for_each(|c| *c = [0, 0]);
                 let mut n = 0u32;
                 while n < settings.spp {
                     let mut smp = match settings.adaptive {
@@ -468,12 +533,29 @@ fn trace_rect(
                     let (ray, _) =
                         camera.generate_ray(x as f64 + jx as f64 - 0.5, y as f64 + jy as f64 - 0.5);
                     one.iter_mut().for_each(|a| *a = Vec3::ZERO);
-                    row_rays +=
-                        trace_sample(scene, lights, ray, &mut smp, &settings.path, &mut one);
+                    let mut first = FirstHit::default();
+                    row_rays += trace_sample(
+                        scene,
+                        lights,
+                        ray,
+                        &mut smp,
+                        &settings.path,
+                        &mut one,
+                        &mut first,
+                    );
                     for (a, v) in acc.iter_mut().zip(&one) {
                         *a += *v;
                     }
                     n += 1;
+                    if guides {
+                        albedo += first.albedo;
+                        normal += first.normal;
+                        raw.add(&one, &unit);
+                        for (k, c) in sun_counts.iter_mut().enumerate().take(32) {
+                            c[0] += (first.sun_sampled >> k) & 1;
+                            c[1] += (first.sun_lit >> k) & 1;
+                        }
+                    }
                     if let Some(ad) = settings.adaptive {
                         moments.add(&one, &exposure);
                         if n.is_multiple_of(ad.min_spp) && moments.converged(n, ad.threshold) {
@@ -481,13 +563,31 @@ fn trace_rect(
                         }
                     }
                 }
-                counts[rx] = n;
-                for k in 0..nl {
-                    row[rx * nl + k] = acc[k] / n as f32;
+                row.counts[rx] = n;
+                let px = rx * nl..(rx + 1) * nl;
+                for (m, a) in row.means[px.clone()].iter_mut().zip(&acc) {
+                    *m = *a / n as f32;
+                }
+                if guides {
+                    row.first[rx] = FirstHit {
+                        albedo: albedo / n as f32,
+                        normal: normal / n as f32,
+                        ..FirstHit::default()
+                    };
+                    for (k, &[tried, lit]) in sun_counts.iter().enumerate() {
+                        row.variance[px.start + k] = raw.variance_of_mean(k, n);
+                        // A pixel none of whose samples tried the sun (or a sunless
+                        // lighting) reads half lit.
+                        row.visibility[px.start + k] = if tried > 0 {
+                            lit as f32 / tried as f32
+                        } else {
+                            0.5
+                        };
+                    }
                 }
             }
             rays.fetch_add(row_rays, Ordering::Relaxed);
-            (row, counts)
+            row
         })
         .collect();
     let mut films: Vec<Film> = lights
@@ -495,18 +595,28 @@ fn trace_rect(
         .map(|l| Film::new(rect.width, rect.height, l.horizontal_irradiance()))
         .collect();
     let mut samples_per_pixel = Vec::with_capacity(w * h);
-    for (y, (row, counts)) in rows.iter().enumerate() {
+    let mut g = guides.then(|| Guides::new(rect.width, rect.height, nl));
+    for (y, row) in rows.iter().enumerate() {
         for x in 0..w {
             for (k, img) in films.iter_mut().enumerate() {
-                img.pixels[y * w + x] = row[x * nl + k];
+                img.pixels[y * w + x] = row.means[x * nl + k];
+            }
+            if let Some(g) = g.as_mut() {
+                g.albedo[y * w + x] = row.first[x].albedo;
+                g.normal[y * w + x] = row.first[x].normal;
+                for k in 0..nl {
+                    g.variance[k][y * w + x] = row.variance[x * nl + k];
+                    g.visibility[k][y * w + x] = row.visibility[x * nl + k];
+                }
             }
         }
-        samples_per_pixel.extend_from_slice(counts);
+        samples_per_pixel.extend_from_slice(&row.counts);
     }
     WindowOutput {
         films,
         samples: samples_per_pixel.iter().map(|&n| n as u64).sum(),
         samples_per_pixel,
         rays: rays.into_inner(),
+        guides: g,
     }
 }

@@ -347,6 +347,7 @@ pub fn white_furnace(
         },
         threads: 2,
         adaptive: None,
+        guides: false,
     };
     let out = crate::render(
         prepared,

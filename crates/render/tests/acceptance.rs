@@ -15,6 +15,7 @@ fn settings(spp: u32) -> RenderSettings {
         path: PathSettings::default(),
         threads: 2,
         adaptive: None,
+        guides: false,
     }
 }
 

@@ -15,6 +15,7 @@ fn adaptive(spp: u32, threshold: f32, min_spp: u32, threads: usize) -> RenderSet
         path: PathSettings::default(),
         threads,
         adaptive: Some(Adaptive { threshold, min_spp }),
+        guides: false,
     }
 }
 

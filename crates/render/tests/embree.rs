@@ -141,6 +141,7 @@ fn embree_images_are_identical_with_one_and_two_threads() {
         path: PathSettings::default(),
         threads,
         adaptive: None,
+        guides: false,
     };
     // Two separate builds as well: the BVH must not depend on anything but the scene.
     let p1 = PreparedScene::build_with(&scene, Backend::Embree).unwrap();

@@ -41,6 +41,7 @@ fn settings(spp: u32, seed: u64) -> RenderSettings {
         path: PathSettings::default(),
         threads: 2,
         adaptive: None,
+        guides: false,
     }
 }
 

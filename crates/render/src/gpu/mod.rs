@@ -776,6 +776,7 @@ impl Renderer for GpuRenderer {
             samples_per_pixel: vec![settings.spp; w * h],
             rays: total_rays,
             samples,
+            guides: None,
         })
     }
 
