@@ -319,6 +319,86 @@ fn adaptive_sampling_gives_the_same_bytes_at_one_and_two_threads_and_in_two_shar
 }
 
 #[test]
+fn denoised_copies_sit_beside_raw_images_that_keep_their_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = tiny_config(dir.path(), "");
+    let out = dir.path().join("ds");
+    ok(&generate(&cfg, &out, &["--threads", "2", "--denoised"]));
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(config.contains("denoised = true"), "{config}");
+    let reference = reference();
+    let mut compared = 0;
+    for scene in std::fs::read_dir(reference.join("scenes")).unwrap() {
+        let scene = scene.unwrap().path();
+        let name = scene.file_name().unwrap().to_owned();
+        for f in std::fs::read_dir(&scene).unwrap() {
+            let f = f.unwrap().path();
+            let file = f.file_name().unwrap().to_string_lossy().into_owned();
+            assert!(!file.contains("denoised"), "{file} without --denoised");
+            let Some(stem) = file
+                .strip_prefix("rgb_")
+                .and_then(|s| s.strip_suffix(".png"))
+            else {
+                continue;
+            };
+            // The raw image is the same bytes as without the option.
+            let ours = out.join("scenes").join(&name).join(&file);
+            assert_eq!(
+                std::fs::read(&f).unwrap(),
+                std::fs::read(&ours).unwrap(),
+                "{file}"
+            );
+            // Its denoised copy: same size, about the same light, less pixel-to-pixel noise.
+            let dn = out
+                .join("scenes")
+                .join(&name)
+                .join(format!("rgb_{stem}_denoised.png"));
+            let raw = image::open(&f).unwrap().to_luma32f();
+            let clean = image::open(&dn).unwrap().to_luma32f();
+            assert_eq!(raw.dimensions(), clean.dimensions(), "{}", dn.display());
+            let mean = |i: &image::ImageBuffer<image::Luma<f32>, Vec<f32>>| {
+                i.pixels().map(|p| p.0[0] as f64).sum::<f64>() / i.len() as f64
+            };
+            let roughness = |i: &image::ImageBuffer<image::Luma<f32>, Vec<f32>>| {
+                let (w, h) = i.dimensions();
+                let mut s = 0.0;
+                for y in 0..h {
+                    for x in 1..w {
+                        let d = i.get_pixel(x, y).0[0] - i.get_pixel(x - 1, y).0[0];
+                        s += (d * d) as f64;
+                    }
+                }
+                s / ((w - 1) * h) as f64
+            };
+            let (m_raw, m_dn) = (mean(&raw), mean(&clean));
+            assert!(
+                (m_dn - m_raw).abs() < 0.03 * m_raw,
+                "{file}: mean {m_dn} against {m_raw}"
+            );
+            assert_ne!(raw, clean, "{file}: the denoised copy is the raw image");
+            // At 2 spp and 3 mm pixels the sun images' pixel-to-pixel differences are mostly
+            // edges and texture, the overcast one's mostly noise (how much closer to a
+            // reference the denoiser gets is tested in ballast-render's tests/denoise.rs).
+            assert!(
+                stem.starts_with("sun") || roughness(&clean) < 0.7 * roughness(&raw),
+                "{file}: denoised {} against raw {}",
+                roughness(&clean),
+                roughness(&raw)
+            );
+            compared += 1;
+        }
+        let doc: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("scenes").join(&name).join("scene.json")).unwrap(),
+        )
+        .unwrap();
+        assert!(doc["timings"]["render_stats"]["denoise_seconds"]
+            .as_f64()
+            .is_some());
+    }
+    assert_eq!(compared, 6, "two scenes of three lightings");
+}
+
+#[test]
 fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = tiny_config(dir.path(), "\n[render]\nspp = 2\n");

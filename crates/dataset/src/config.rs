@@ -54,6 +54,7 @@
 //! [outputs]
 //! pointcloud = true
 //! meshes = "world"          # or "compact" (library shape + pose)
+//! denoised = false          # also rgb_<lighting>_denoised.png (opt-in; the raw render stays)
 //! ```
 
 // A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
@@ -345,6 +346,11 @@ pub struct OutputsSection {
     pub rgb_exr: bool,
     /// Also write `normal.exr`.
     pub normal_exr: bool,
+    /// Also write a denoised copy of each image, `rgb_<lighting>_denoised.png` (and `.exr` with
+    /// `rgb_exr`), by [`ballast_render::denoise`]: opt-in, beside the raw render, never instead
+    /// of it. Left out of the written config when off, so earlier datasets still resume.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub denoised: bool,
 }
 
 impl Default for OutputsSection {
@@ -354,6 +360,7 @@ impl Default for OutputsSection {
             meshes: "world".into(),
             rgb_exr: false,
             normal_exr: false,
+            denoised: false,
         }
     }
 }

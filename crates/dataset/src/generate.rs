@@ -54,6 +54,8 @@ pub struct Overrides {
     pub spp: Option<u32>,
     /// Adaptive sampling's noise threshold (`render.noise_threshold`).
     pub noise_threshold: Option<f32>,
+    /// Write denoised copies of the images too (`outputs.denoised`).
+    pub denoised: Option<bool>,
 }
 
 /// One run of `generate`.
@@ -185,6 +187,9 @@ pub fn resolve_config(
     }
     if let Some(t) = o.noise_threshold {
         c.render.noise_threshold = Some(t);
+    }
+    if let Some(d) = o.denoised {
+        c.outputs.denoised = d;
     }
     c.validate()?;
     Ok((c, base))

@@ -106,6 +106,7 @@ fn generate(
             resolution,
             spp,
             noise_threshold,
+            denoised: None,
         },
         out,
         shard,

@@ -40,6 +40,10 @@ pub struct Args {
     /// this (`render.noise_threshold`; --spp is then the most a pixel takes).
     #[arg(long, value_name = "T")]
     noise_threshold: Option<f32>,
+    /// Also write a denoised copy of each image, rgb_<lighting>_denoised.png
+    /// (`outputs.denoised`); the raw render is written as always.
+    #[arg(long)]
+    denoised: bool,
     /// Generate only scenes i with i mod N = K (default: from SLURM_ARRAY_TASK_ID /
     /// JOB_COMPLETION_INDEX when set, else all).
     #[arg(long, value_name = "K/N")]
@@ -136,6 +140,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         resolution: a.resolution,
         spp: a.spp,
         noise_threshold: a.noise_threshold,
+        denoised: a.denoised.then_some(true),
     };
     // The config is checked before anything else happens (the thread pool, the shard).
     resolve_config(&config, &overrides)?;
