@@ -31,6 +31,13 @@
 //! process's CPU seconds over all lightings (they share their paths), mean samples per pixel,
 //! and relMSE per lighting. `BENCH_THREADS` (0 = all cores). Results also go to
 //! target/render-quality/results.jsonl.
+//!
+//! Denoiser (`BENCH_DENOISE=1`): the fixed-spp renders also gather the guides, and each window
+//! is denoised on its own (`ballast_render::denoise`, its defaults, each overridable:
+//! `BENCH_DN_RADIUS`, `BENCH_DN_PATCH`, `BENCH_DN_K`, `BENCH_DN_SN`, `BENCH_DN_SA`,
+//! `BENCH_DN_SV`, `BENCH_DN_REG`, `BENCH_DN_RIDGE`); a second row gives the denoised relMSE and
+//! the render's CPU-s plus the denoiser's. `BENCH_DUMP=DIR` writes every window stack as PNGs,
+//! raw, denoised and reference side by side in name (`<config><index>_<spp>_{raw,dn,ref}<k>.png`).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -38,6 +45,7 @@ use std::path::{Path, PathBuf};
 use ballast_dataset::config::Config;
 use ballast_dataset::saved::library_for;
 use ballast_dataset::scene::{plan_scene, ScenePlan};
+use ballast_render::denoise::{denoise, DenoiseSettings};
 use ballast_render::film::Film;
 use ballast_render::quality::{mean_of, rel_mse, rel_mse_of_mean};
 use ballast_render::{render_window, Adaptive, PixelRect, PreparedScene, RenderSettings};
@@ -100,23 +108,75 @@ fn render_stack(
     plan: &ScenePlan,
     settings: &RenderSettings,
     rects: &[PixelRect],
-) -> (Vec<Film>, f64, u64) {
+) -> (Stacked, f64, u64) {
     let c0 = cpu_seconds();
     let mut films: Vec<Film> = Vec::new();
     let mut samples = 0;
+    let mut denoised: Vec<Film> = Vec::new();
+    let mut denoise_cpu = 0.0;
     for r in rects {
         let out = render_window(prepared, plan.top(), &plan.setups, settings, *r).expect("render");
         samples += out.samples;
-        if films.is_empty() {
-            films = out.films;
-        } else {
-            for (f, o) in films.iter_mut().zip(out.films) {
-                f.pixels.extend(o.pixels);
-                f.height += o.height;
-            }
+        if let Some(g) = &out.guides {
+            let d0 = cpu_seconds();
+            let d = denoise(&out.films, g, &denoise_settings()).expect("denoise");
+            denoise_cpu += cpu_seconds() - d0;
+            stack(&mut denoised, d);
+        }
+        stack(&mut films, out.films);
+    }
+    (
+        Stacked {
+            films,
+            denoised,
+            denoise_cpu,
+        },
+        cpu_seconds() - c0 - denoise_cpu,
+        samples,
+    )
+}
+
+/// The windows' films, stacked top to bottom, and their denoised films when the guides were
+/// gathered (each window denoised on its own, as its own image).
+struct Stacked {
+    films: Vec<Film>,
+    denoised: Vec<Film>,
+    denoise_cpu: f64,
+}
+
+fn stack(into: &mut Vec<Film>, films: Vec<Film>) {
+    if into.is_empty() {
+        *into = films;
+    } else {
+        for (f, o) in into.iter_mut().zip(films) {
+            f.pixels.extend(o.pixels);
+            f.height += o.height;
         }
     }
-    (films, cpu_seconds() - c0, samples)
+}
+
+/// The denoiser's settings: its defaults, each overridable for tuning (module docs).
+fn denoise_settings() -> DenoiseSettings {
+    let d = DenoiseSettings::default();
+    let get = |k: &str, v: f32| -> f32 {
+        std::env::var(k)
+            .ok()
+            .map(|s| {
+                s.parse()
+                    .unwrap_or_else(|_| panic!("{k}: cannot read '{s}'"))
+            })
+            .unwrap_or(v)
+    };
+    DenoiseSettings {
+        radius: get("BENCH_DN_RADIUS", d.radius as f32) as u32,
+        patch: get("BENCH_DN_PATCH", d.patch as f32) as u32,
+        k_colour: get("BENCH_DN_K", d.k_colour),
+        sigma_normal: get("BENCH_DN_SN", d.sigma_normal),
+        sigma_albedo: get("BENCH_DN_SA", d.sigma_albedo),
+        regression: get("BENCH_DN_REG", d.regression as u8 as f32) != 0.0,
+        ridge: get("BENCH_DN_RIDGE", d.ridge),
+        sigma_visibility: get("BENCH_DN_SV", d.sigma_visibility),
+    }
 }
 
 fn write_film(path: &Path, f: &Film) {
@@ -195,6 +255,7 @@ fn reference(
     };
     let (a, ca, _) = render_stack(prepared, plan, &half(0xa11ce), rects);
     let (b, cb, _) = render_stack(prepared, plan, &half(0xb0b), rects);
+    let (a, b) = (a.films, b.films);
     for (k, (fa, fb)) in a.iter().zip(&b).enumerate() {
         write_film(&dir.join(format!("ref{k}_a.f32")), fa);
         write_film(&dir.join(format!("ref{k}_b.f32")), fb);
@@ -248,6 +309,7 @@ fn main() {
     let min_spp: u32 = env("BENCH_MIN_SPP", "16").parse().expect("BENCH_MIN_SPP");
     let repeats: usize = env("BENCH_REPEATS", "1").parse().expect("BENCH_REPEATS");
     let threads: usize = env("BENCH_THREADS", "0").parse().expect("BENCH_THREADS");
+    let denoise_on = env("BENCH_DENOISE", "") == "1";
     let out_dir = workspace().join("target/render-quality");
     std::fs::create_dir_all(&out_dir).expect("target/render-quality");
     let mut results = std::fs::OpenOptions::new()
@@ -300,6 +362,7 @@ fn main() {
         );
         let base_settings = RenderSettings {
             threads,
+            guides: false,
             ..plan.settings.clone()
         };
         let key = serde_json::json!({
@@ -348,6 +411,7 @@ fn main() {
                     RenderSettings {
                         spp: s,
                         adaptive: None,
+                        guides: denoise_on,
                         ..base_settings.clone()
                     },
                 )
@@ -374,22 +438,54 @@ fn main() {
                 cpu.push(c);
                 last = Some((films, samples));
             }
-            let (films, samples) = last.unwrap();
+            let (stacked, samples) = last.unwrap();
+            let films = &stacked.films;
             let px = films[0].pixels.len() as f64;
-            let errs: Vec<f64> = films
-                .iter()
-                .zip(&refs)
-                .map(|(f, r)| rel_mse(f, r).unwrap())
-                .collect();
+            let errors = |films: &[Film]| -> Vec<f64> {
+                films
+                    .iter()
+                    .zip(&refs)
+                    .map(|(f, r)| rel_mse(f, r).unwrap())
+                    .collect()
+            };
+            let show = |e: &[f64]| {
+                e.iter()
+                    .map(|e| format!("{e:.5}"))
+                    .collect::<Vec<_>>()
+                    .join("  ")
+            };
+            let errs = errors(films);
             let cpu_s = median(cpu.clone());
             println!(
                 "  {label:<22} {cpu_s:>8.2} {:>8.1}  {}",
                 samples as f64 / px,
-                errs.iter()
-                    .map(|e| format!("{e:.5}"))
-                    .collect::<Vec<_>>()
-                    .join("  ")
+                show(&errs)
             );
+            let denoised_errs = (!stacked.denoised.is_empty()).then(|| errors(&stacked.denoised));
+            if let Ok(d) = std::env::var("BENCH_DUMP") {
+                std::fs::create_dir_all(&d).unwrap();
+                let save = |f: &Film, n: &str| {
+                    ballast_render::output::film_to_srgb8(f, 0.0)
+                        .save(format!("{d}/{name}{index}_{}_{n}.png", s.spp))
+                        .unwrap()
+                };
+                for (k, f) in films.iter().enumerate() {
+                    save(f, &format!("raw{k}"));
+                    save(&refs[k], &format!("ref{k}"));
+                    if let Some(dn) = stacked.denoised.get(k) {
+                        save(dn, &format!("dn{k}"));
+                    }
+                }
+            }
+            if let Some(e) = &denoised_errs {
+                println!(
+                    "  {:<22} {:>8.2} {:>8.1}  {}",
+                    format!("  denoised ({:.2} s)", stacked.denoise_cpu),
+                    cpu_s + stacked.denoise_cpu,
+                    samples as f64 / px,
+                    show(e)
+                );
+            }
             let row = serde_json::json!({
                 "commit": commit,
                 "scene": spec,
@@ -401,6 +497,9 @@ fn main() {
                 "mean_spp": samples as f64 / px,
                 "lightings": names,
                 "rel_mse": errs,
+                "denoised_rel_mse": denoised_errs,
+                "denoise_settings": denoise_on.then(|| format!("{:?}", denoise_settings())),
+                "denoise_cpu_seconds": stacked.denoise_cpu,
                 "reference_spp": ref_spp,
                 "reference_noise": ref_noise,
                 "window_px": px,
