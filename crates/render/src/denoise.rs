@@ -290,8 +290,6 @@ impl Planes<'_> {
         let inv_sv = 1.0 / s.sigma_visibility;
         let k2 = s.k_colour * s.k_colour;
         let inv_n = 1.0 / 3.0;
-        let inv_sn2 = 1.0 / (s.sigma_normal * s.sigma_normal);
-        let inv_sa2 = 1.0 / (s.sigma_albedo * s.sigma_albedo);
         let patch_area = ((2 * f + 1) * (2 * f + 1)) as f32;
         let clamp = |c: isize, n: usize| c.clamp(0, n as isize - 1) as usize;
         for oy in -r..=r {
@@ -339,14 +337,15 @@ impl Planes<'_> {
                             continue;
                         }
                         let (p, q) = (y * w + x - off, qy as usize * w + qx as usize - off);
-                        let dn = (self.normal[p] - self.normal[q]).length_squared() * inv_sn2;
-                        let da = (self.albedo[p] - self.albedo[q]).length_squared() * inv_sa2;
+                        // The guide differences in bandwidths: the regression's features,
+                        // and their squared lengths the guide distances.
+                        let dnv = (self.normal[q] - self.normal[p]) * inv_sn;
+                        let dav = (self.albedo[q] - self.albedo[p]) * inv_sa;
+                        let (dn, da) = (dnv.length_squared(), dav.length_squared());
                         if dn + da > CUTOFF {
                             continue;
                         }
                         let t = ty * tw + tx;
-                        let dnv = (self.normal[q] - self.normal[p]) * inv_sn;
-                        let dav = (self.albedo[q] - self.albedo[p]) * inv_sa;
                         let mut xv = [1.0, dnv.x, dnv.y, dnv.z, dav.x, dav.y, dav.z, 0.0];
                         for k in 0..nl {
                             xv[7] = (self.vis[q * nl + k] - self.vis[p * nl + k]) * inv_sv;

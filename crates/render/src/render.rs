@@ -425,14 +425,22 @@ impl PixelMoments {
         }
     }
 
-    /// Lighting `k`'s estimated variance of the mean of `n` samples, per channel.
-    fn variance_of_mean(&self, k: usize, n: u32) -> Vec3 {
-        let n = n as f64;
+    /// Lighting `k`'s channel `c` after `n` (>= 2) samples: the mean and the estimated variance
+    /// of the mean (the sample variance over `n`), in the units `add` was given.
+    fn mean_and_variance(&self, k: usize, c: usize, n: f64) -> (f64, f64) {
+        let m = self.sum[k][c] / n;
+        let var = ((self.sum_sq[k][c] - n * m * m) / (n - 1.0)).max(0.0);
+        (m, var / n)
+    }
+
+    /// Lighting `k`'s estimated variance of the mean of `n` samples, per channel, divided by
+    /// `scale`² (the exposure `add` was given, to return radiance units); zero below two samples.
+    fn variance_of_mean(&self, k: usize, n: u32, scale: f32) -> Vec3 {
         let mut v = [0f32; 3];
-        if n > 1.0 {
+        if n > 1 {
+            let s2 = scale as f64 * scale as f64;
             for (c, v) in v.iter_mut().enumerate() {
-                let m = self.sum[k][c] / n;
-                *v = (((self.sum_sq[k][c] - n * m * m) / (n - 1.0)).max(0.0) / n) as f32;
+                *v = (self.mean_and_variance(k, c, n as f64).1 / s2) as f32;
             }
         }
         Vec3::from_array(v)
@@ -443,12 +451,11 @@ impl PixelMoments {
     fn converged(&self, n: u32, threshold: f32) -> bool {
         let n = n as f64;
         let t2 = threshold as f64 * threshold as f64;
-        self.sum.iter().zip(&self.sum_sq).all(|(s, q)| {
+        (0..self.sum.len()).all(|k| {
             let mut e = 0.0;
             for c in 0..3 {
-                let m = s[c] / n;
-                let var = ((q[c] - n * m * m) / (n - 1.0)).max(0.0);
-                e += (var / n) / (m * m + crate::quality::REL_MSE_EPSILON);
+                let (m, var_of_mean) = self.mean_and_variance(k, c, n);
+                e += var_of_mean / (m * m + crate::quality::REL_MSE_EPSILON);
             }
             e / 3.0 < t2
         })
@@ -456,11 +463,13 @@ impl PixelMoments {
 }
 
 /// One row of [`trace_rect`]: per pixel the lightings' means, the sample count and, with
-/// guides, the mean first hit and the lightings' variances of the mean.
+/// guides, the mean first-hit albedo and normal and the lightings' variances of the mean and
+/// sun visibilities.
 struct TracedRow {
     means: Vec<Vec3>,
     counts: Vec<u32>,
-    first: Vec<FirstHit>,
+    albedo: Vec<Vec3>,
+    normal: Vec<Vec3>,
     variance: Vec<Vec3>,
     visibility: Vec<f32>,
 }
@@ -479,7 +488,6 @@ fn trace_rect(
         .iter()
         .map(|l| crate::tonemap::exposure(l.horizontal_irradiance(), 0.0))
         .collect();
-    let unit = vec![1.0f32; nl];
     let guides = settings.guides;
     let rays = AtomicU64::new(0);
     // Rows are independent; each pixel's value depends only on (seed, pixel, sample), its
@@ -492,35 +500,28 @@ fn trace_rect(
             let mut row = TracedRow {
                 means: vec![Vec3::ZERO; w * nl],
                 counts: vec![0u32; w],
-                first: if guides {
-                    vec![FirstHit::default(); w]
-                } else {
-                    Vec::new()
-                },
-                variance: if guides {
-                    vec![Vec3::ZERO; w * nl]
-                } else {
-                    Vec::new()
-                },
-                visibility: if guides {
-                    vec![0.0; w * nl]
-                } else {
-                    Vec::new()
-                },
+                albedo: Vec::new(),
+                normal: Vec::new(),
+                variance: Vec::new(),
+                visibility: Vec::new(),
             };
+            if guides {
+                row.albedo = vec![Vec3::ZERO; w];
+                row.normal = vec![Vec3::ZERO; w];
+                row.variance = vec![Vec3::ZERO; w * nl];
+                row.visibility = vec![0.0; w * nl];
+            }
             // Per lighting: first-vertex sun samples, and those that reached the sun.
             let mut sun_counts = vec![[0u32; 2]; nl];
             let mut acc = vec![Vec3::ZERO; nl];
             let mut one = vec![Vec3::ZERO; nl];
             let mut moments = PixelMoments::new(nl);
-            let mut raw = PixelMoments::new(nl);
             let mut row_rays = 0u64;
             for rx in 0..w {
                 let x = rect.x0 as usize + rx;
                 let pixel = (y * camera.width as usize + x) as u64;
                 acc.iter_mut().for_each(|a| *a = Vec3::ZERO);
                 moments.clear();
-                raw.clear();
                 let (mut albedo, mut normal) = (Vec3::ZERO, Vec3::ZERO);
                 sun_counts.iter_mut().for_each(|c| *c = [0, 0]);
                 let mut n = 0u32;
@@ -550,14 +551,16 @@ fn trace_rect(
                     if guides {
                         albedo += first.albedo;
                         normal += first.normal;
-                        raw.add(&one, &unit);
                         for (k, c) in sun_counts.iter_mut().enumerate().take(32) {
                             c[0] += (first.sun_sampled >> k) & 1;
                             c[1] += (first.sun_lit >> k) & 1;
                         }
                     }
-                    if let Some(ad) = settings.adaptive {
+                    // The adaptive stop and the guides' variances read the same moments.
+                    if guides || settings.adaptive.is_some() {
                         moments.add(&one, &exposure);
+                    }
+                    if let Some(ad) = settings.adaptive {
                         if n.is_multiple_of(ad.min_spp) && moments.converged(n, ad.threshold) {
                             break;
                         }
@@ -569,13 +572,10 @@ fn trace_rect(
                     *m = *a / n as f32;
                 }
                 if guides {
-                    row.first[rx] = FirstHit {
-                        albedo: albedo / n as f32,
-                        normal: normal / n as f32,
-                        ..FirstHit::default()
-                    };
+                    row.albedo[rx] = albedo / n as f32;
+                    row.normal[rx] = normal / n as f32;
                     for (k, &[tried, lit]) in sun_counts.iter().enumerate() {
-                        row.variance[px.start + k] = raw.variance_of_mean(k, n);
+                        row.variance[px.start + k] = moments.variance_of_mean(k, n, exposure[k]);
                         // A pixel none of whose samples tried the sun (or a sunless
                         // lighting) reads half lit.
                         row.visibility[px.start + k] = if tried > 0 {
@@ -602,8 +602,8 @@ fn trace_rect(
                 img.pixels[y * w + x] = row.means[x * nl + k];
             }
             if let Some(g) = g.as_mut() {
-                g.albedo[y * w + x] = row.first[x].albedo;
-                g.normal[y * w + x] = row.first[x].normal;
+                g.albedo[y * w + x] = row.albedo[x];
+                g.normal[y * w + x] = row.normal[x];
                 for k in 0..nl {
                     g.variance[k][y * w + x] = row.variance[x * nl + k];
                     g.visibility[k][y * w + x] = row.visibility[x * nl + k];
