@@ -462,16 +462,69 @@ impl PixelMoments {
     }
 }
 
-/// One row of [`trace_rect`]: per pixel the lightings' means, the sample count and, with
-/// guides, the mean first-hit albedo and normal and the lightings' variances of the mean and
-/// sun visibilities.
-struct TracedRow {
-    means: Vec<Vec3>,
-    counts: Vec<u32>,
-    albedo: Vec<Vec3>,
-    normal: Vec<Vec3>,
-    variance: Vec<Vec3>,
-    visibility: Vec<f32>,
+/// One row of [`trace_rect`]'s output planes, written in place: per lighting the row of its
+/// film, the row's sample counts and, with guides, the rows of the guide planes.
+struct RowOut<'a> {
+    y: usize,
+    means: Vec<&'a mut [Vec3]>,
+    counts: &'a mut [u32],
+    guides: Option<GuideRow<'a>>,
+}
+
+/// A row of [`Guides`]' planes.
+struct GuideRow<'a> {
+    albedo: &'a mut [Vec3],
+    normal: &'a mut [Vec3],
+    variance: Vec<&'a mut [Vec3]>,
+    visibility: Vec<&'a mut [f32]>,
+}
+
+/// Splits every plane of a `w`-wide image into its rows, gathered by row, so that rows can be
+/// traced in parallel straight into the final planes (no per-row copy of a whole image).
+fn rows_of<'a>(
+    w: usize,
+    films: &'a mut [Film],
+    counts: &'a mut [u32],
+    guides: Option<&'a mut Guides>,
+) -> Vec<RowOut<'a>> {
+    fn planes<'a, T>(
+        v: impl Iterator<Item = &'a mut Vec<T>>,
+        w: usize,
+    ) -> Vec<std::slice::ChunksMut<'a, T>>
+    where
+        T: 'a,
+    {
+        v.map(|p| p.chunks_mut(w)).collect()
+    }
+    fn next_row<'a, T>(it: &mut [std::slice::ChunksMut<'a, T>]) -> Vec<&'a mut [T]> {
+        it.iter_mut()
+            .map(|c| c.next().expect("planes of one size"))
+            .collect()
+    }
+    let mut film_rows = planes(films.iter_mut().map(|f| &mut f.pixels), w);
+    let mut guide_rows = guides.map(|g| {
+        (
+            g.albedo.chunks_mut(w),
+            g.normal.chunks_mut(w),
+            planes(g.variance.iter_mut(), w),
+            planes(g.visibility.iter_mut(), w),
+        )
+    });
+    counts
+        .chunks_mut(w)
+        .enumerate()
+        .map(|(y, counts)| RowOut {
+            y,
+            means: next_row(&mut film_rows),
+            counts,
+            guides: guide_rows.as_mut().map(|(a, n, v, s)| GuideRow {
+                albedo: a.next().expect("planes of one size"),
+                normal: n.next().expect("planes of one size"),
+                variance: next_row(v),
+                visibility: next_row(s),
+            }),
+        })
+        .collect()
 }
 
 /// Traces the RGB samples of `rect` (inside the caller's rayon pool).
@@ -490,27 +543,19 @@ fn trace_rect(
         .collect();
     let guides = settings.guides;
     let rays = AtomicU64::new(0);
+    let mut films: Vec<Film> = lights
+        .iter()
+        .map(|l| Film::new(rect.width, rect.height, l.horizontal_irradiance()))
+        .collect();
+    let mut samples_per_pixel = vec![0u32; w * h];
+    let mut g = guides.then(|| Guides::new(rect.width, rect.height, nl));
     // Rows are independent; each pixel's value depends only on (seed, pixel, sample), its
     // samples are summed in order, and the adaptive stop looks at nothing but them, so the
     // result is the same for any thread count.
-    let rows: Vec<TracedRow> = (0..h)
+    rows_of(w, &mut films, &mut samples_per_pixel, g.as_mut())
         .into_par_iter()
-        .map(|ry| {
-            let y = rect.y0 as usize + ry;
-            let mut row = TracedRow {
-                means: vec![Vec3::ZERO; w * nl],
-                counts: vec![0u32; w],
-                albedo: Vec::new(),
-                normal: Vec::new(),
-                variance: Vec::new(),
-                visibility: Vec::new(),
-            };
-            if guides {
-                row.albedo = vec![Vec3::ZERO; w];
-                row.normal = vec![Vec3::ZERO; w];
-                row.variance = vec![Vec3::ZERO; w * nl];
-                row.visibility = vec![0.0; w * nl];
-            }
+        .for_each(|mut row| {
+            let y = rect.y0 as usize + row.y;
             // Per lighting: first-vertex sun samples, and those that reached the sun.
             let mut sun_counts = vec![[0u32; 2]; nl];
             let mut acc = vec![Vec3::ZERO; nl];
@@ -567,18 +612,17 @@ fn trace_rect(
                     }
                 }
                 row.counts[rx] = n;
-                let px = rx * nl..(rx + 1) * nl;
-                for (m, a) in row.means[px.clone()].iter_mut().zip(&acc) {
-                    *m = *a / n as f32;
+                for (m, a) in row.means.iter_mut().zip(&acc) {
+                    m[rx] = *a / n as f32;
                 }
-                if guides {
-                    row.albedo[rx] = albedo / n as f32;
-                    row.normal[rx] = normal / n as f32;
+                if let Some(g) = row.guides.as_mut() {
+                    g.albedo[rx] = albedo / n as f32;
+                    g.normal[rx] = normal / n as f32;
                     for (k, &[tried, lit]) in sun_counts.iter().enumerate() {
-                        row.variance[px.start + k] = moments.variance_of_mean(k, n, exposure[k]);
+                        g.variance[k][rx] = moments.variance_of_mean(k, n, exposure[k]);
                         // A pixel none of whose samples tried the sun (or a sunless
                         // lighting) reads half lit.
-                        row.visibility[px.start + k] = if tried > 0 {
+                        g.visibility[k][rx] = if tried > 0 {
                             lit as f32 / tried as f32
                         } else {
                             0.5
@@ -587,31 +631,7 @@ fn trace_rect(
                 }
             }
             rays.fetch_add(row_rays, Ordering::Relaxed);
-            row
-        })
-        .collect();
-    let mut films: Vec<Film> = lights
-        .iter()
-        .map(|l| Film::new(rect.width, rect.height, l.horizontal_irradiance()))
-        .collect();
-    let mut samples_per_pixel = Vec::with_capacity(w * h);
-    let mut g = guides.then(|| Guides::new(rect.width, rect.height, nl));
-    for (y, row) in rows.iter().enumerate() {
-        for x in 0..w {
-            for (k, img) in films.iter_mut().enumerate() {
-                img.pixels[y * w + x] = row.means[x * nl + k];
-            }
-            if let Some(g) = g.as_mut() {
-                g.albedo[y * w + x] = row.albedo[x];
-                g.normal[y * w + x] = row.normal[x];
-                for k in 0..nl {
-                    g.variance[k][y * w + x] = row.variance[x * nl + k];
-                    g.visibility[k][y * w + x] = row.visibility[x * nl + k];
-                }
-            }
-        }
-        samples_per_pixel.extend_from_slice(&row.counts);
-    }
+        });
     WindowOutput {
         films,
         samples: samples_per_pixel.iter().map(|&n| n as u64).sum(),
