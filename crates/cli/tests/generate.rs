@@ -396,6 +396,31 @@ fn denoised_copies_sit_beside_raw_images_that_keep_their_bytes() {
             .is_some());
     }
     assert_eq!(compared, 6, "two scenes of three lightings");
+    // `render --denoised` of a generated scene, at the dataset's resolution and spp, writes
+    // the very denoised copies generate wrote, beside the very raw images.
+    let scene = out.join("scenes/s00001-fi39");
+    let again = dir.path().join("again");
+    let o = bin()
+        .args(["render", "--resolution", "96", "--spp", "2", "--denoised"])
+        .arg("--out")
+        .arg(&again)
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut same = 0;
+    for f in std::fs::read_dir(&scene).unwrap() {
+        let file = f.unwrap().file_name().to_string_lossy().into_owned();
+        if file.starts_with("rgb_") && file.ends_with(".png") {
+            assert!(
+                std::fs::read(scene.join(&file)).unwrap()
+                    == std::fs::read(again.join(&file)).unwrap(),
+                "{file} differs from the generated one"
+            );
+            same += 1;
+        }
+    }
+    assert_eq!(same, 6, "three raw images and their denoised copies");
 }
 
 #[test]

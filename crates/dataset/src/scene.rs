@@ -18,7 +18,7 @@ use ballast_grading::{Gradation, SIEVES};
 use ballast_mesh::TriMesh;
 use ballast_pile::{build_scene, Particle, SceneSpec};
 use ballast_render::camera::{Camera, ViewRole};
-use ballast_render::denoise::{denoise, DenoiseSettings};
+use ballast_render::denoise::{denoise_output, DenoiseSettings};
 use ballast_render::light::LightSetup;
 use ballast_render::passes::{render_passes, Passes};
 use ballast_render::render::render_setups;
@@ -345,25 +345,9 @@ fn render_view(
             )
             .map_err(|e| e.to_string())?;
             if denoised {
-                let t = Instant::now();
-                let guides = out.guides.take().ok_or_else(|| {
-                    format!(
-                        "outputs.denoised: the {} renderer gathers no denoising guides (albedo, \
-                         normal, variance); render on the CPU (BALLAST_ACCEL=obvhs) or turn \
-                         outputs.denoised off",
-                        prepared.backend().name()
-                    )
-                })?;
-                let films: Vec<_> = out.images.iter().map(|(_, f)| f).collect();
-                let clean = denoise(&films, &guides, &DenoiseSettings::default())
-                    .map_err(|e| format!("denoise: {e}"))?;
-                drop(guides);
-                let named: Vec<_> = out
-                    .images
-                    .iter()
-                    .map(|(n, _)| format!("{n}_denoised"))
-                    .zip(clean)
-                    .collect();
+                let named =
+                    denoise_output(&mut out, prepared.backend(), &DenoiseSettings::default())
+                        .map_err(|e| format!("outputs.denoised: {e}"))?;
                 output::write_photos(
                     &named,
                     &out.passes.depth,
@@ -374,7 +358,6 @@ fn render_view(
                     &photos,
                 )
                 .map_err(|e| e.to_string())?;
-                out.stats.denoise_seconds = Some(t.elapsed().as_secs_f64());
             }
             if !config.outputs.normal_exr {
                 let _ = std::fs::remove_file(dir.join(format!("normal{suffix}.exr")));

@@ -34,7 +34,9 @@ use std::borrow::Borrow;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use crate::accel::Backend;
 use crate::film::Film;
+use crate::render::RenderOutput;
 use crate::{RenderError, Result};
 
 /// What the renderer gathers for the denoiser, per pixel of a render (row-major), when
@@ -139,6 +141,35 @@ pub fn denoise<F: Borrow<Film>>(
     s: &DenoiseSettings,
 ) -> Result<Vec<Film>> {
     denoise_in_bands(films, guides, s, BAND)
+}
+
+/// The denoised copies of `out`'s images, named `<lighting>_denoised`, from the guides the
+/// render gathered ([`crate::RenderSettings::guides`]), which it takes from `out` and frees.
+/// The time goes to `out.stats.denoise_seconds`. `backend` rendered `out`: the error says so
+/// when it gathered no guides (the GPU backend gathers none).
+pub fn denoise_output(
+    out: &mut RenderOutput,
+    backend: Backend,
+    s: &DenoiseSettings,
+) -> Result<Vec<(String, Film)>> {
+    let t = std::time::Instant::now();
+    let guides = out.guides.take().ok_or_else(|| {
+        RenderError::InvalidSetting(format!(
+            "the {} renderer gathers no denoising guides (albedo, normal, variance); render \
+             on the CPU (BALLAST_ACCEL=obvhs) for a denoised copy",
+            backend.name()
+        ))
+    })?;
+    let films: Vec<&Film> = out.images.iter().map(|(_, f)| f).collect();
+    let clean = denoise(&films, &guides, s)?;
+    drop(guides);
+    out.stats.denoise_seconds = Some(t.elapsed().as_secs_f64());
+    Ok(out
+        .images
+        .iter()
+        .map(|(n, _)| format!("{n}_denoised"))
+        .zip(clean)
+        .collect())
 }
 
 /// [`denoise`], `band` rows at a time (a multiple of [`TILE`]; any gives the same bytes).

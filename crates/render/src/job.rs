@@ -10,8 +10,10 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::camera::{ring_views, Camera, TopView, Trajectory, ViewRole};
+use crate::denoise::{denoise_output, DenoiseSettings};
 use crate::integrator::PathSettings;
 use crate::light::{LightSetup, LightingSpec};
+use crate::photo::Photo;
 use crate::render::{render_setups, Adaptive, PreparedScene, RenderSettings, RenderStats};
 use crate::scene::RenderScene;
 use crate::{RenderError, Result};
@@ -94,6 +96,9 @@ pub struct RenderJob {
     pub adaptive: Option<Adaptive>,
     /// Texture folders replacing the scene's looks (see [`apply_texture_folders`]).
     pub textures: TextureFolders,
+    /// Also write a denoised copy of each image, `rgb_<lighting>_denoised<suffix>.png`
+    /// ([`crate::denoise`], its default settings); the raw images keep their bytes.
+    pub denoised: bool,
 }
 
 /// User texture folders (PNG / JPEG, as the paper's 25 ballast + 38 fines library).
@@ -201,7 +206,7 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
         path: job.path,
         threads: job.threads,
         adaptive: job.adaptive,
-        guides: false,
+        guides: job.denoised,
     };
     let cams = job.views.cameras(&scene, job.resolution);
     let mut files = Vec::new();
@@ -211,7 +216,7 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
             seed: role.seed(settings.seed),
             ..settings.clone()
         };
-        let out = render_setups(&prepared, cam, &lights, &s)?;
+        let mut out = render_setups(&prepared, cam, &lights, &s)?;
         files.extend(crate::output::write_all(
             &out,
             cam,
@@ -220,6 +225,25 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
             job.linear_exr,
             job.exposure_ev,
         )?);
+        if job.denoised {
+            let named = denoise_output(&mut out, prepared.backend(), &DenoiseSettings::default())?;
+            let photos = vec![
+                Photo {
+                    exposure_ev: job.exposure_ev,
+                    ..Photo::default()
+                };
+                named.len()
+            ];
+            files.extend(crate::output::write_photos(
+                &named,
+                &out.passes.depth,
+                cam,
+                &job.out,
+                &role.suffix(),
+                job.linear_exr,
+                &photos,
+            )?);
+        }
         views.push(out.stats);
     }
     let rays: u64 = views.iter().map(|v| v.rays).sum();

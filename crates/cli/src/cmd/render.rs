@@ -24,7 +24,7 @@ use ballast_render::Adaptive;
 pub struct Args {
     /// A generated scene (folder or its scene.json) or a RenderScene JSON file.
     pub scene: PathBuf,
-    /// Output folder: rgb_<lighting>.png, instance.png, depth.exr, normal.exr, camera.json, render.json.
+    /// Output folder: rgb_<lighting>.png (and rgb_<lighting>_denoised.png), instance.png, depth.exr, normal.exr, camera.json, render.json.
     #[arg(long, default_value = "render-out")]
     pub out: PathBuf,
     /// Image size in pixels (square).
@@ -74,6 +74,10 @@ pub struct Args {
     /// Samples every pixel takes before adaptive sampling may stop it.
     #[arg(long, value_name = "N", default_value_t = 16)]
     pub min_spp: u32,
+    /// Also write a denoised copy of each image, rgb_<lighting>_denoised.png (CPU renderer
+    /// only); the raw images are written as always and keep their bytes.
+    #[arg(long)]
+    pub denoised: bool,
     /// Instead of rendering, write a procedural test scene with this many rocks to SCENE.
     #[arg(long)]
     pub demo: Option<usize>,
@@ -141,6 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             fines: args.fines_textures.clone(),
             tile_m: args.texture_tile,
         },
+        denoised: args.denoised,
     };
     let report = match saved {
         Some(s) => run_job_on(&job, s.render, t0),
