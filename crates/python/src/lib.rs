@@ -61,7 +61,7 @@ fn size_pool(threads: usize) -> Result<(), GenerateError> {
 
 /// Generates (or resumes) a dataset; returns the run report as JSON.
 #[pyfunction]
-#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, noise_threshold=None, shard=None, shards=None, threads=None, progress=true, finalize=false))]
+#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, noise_threshold=None, denoised=None, shard=None, shards=None, threads=None, progress=true, finalize=false))]
 #[allow(clippy::too_many_arguments)] // Python keyword arguments, one per option
 fn generate(
     py: Python<'_>,
@@ -75,6 +75,7 @@ fn generate(
     resolution: Option<u32>,
     spp: Option<u32>,
     noise_threshold: Option<f32>,
+    denoised: Option<bool>,
     shard: Option<String>,
     shards: Option<u64>,
     threads: Option<usize>,
@@ -106,7 +107,7 @@ fn generate(
             resolution,
             spp,
             noise_threshold,
-            denoised: None,
+            denoised,
         },
         out,
         shard,

@@ -53,16 +53,22 @@ def test_generate_writes_the_same_bytes_as_the_cli(datasets: Dict[str, Path]) ->
     assert snapshot(datasets["held_out"])["coco/annotations.json"] != a["coco/annotations.json"]
 
 
-def test_the_scheduler_shard_and_noise_threshold_work_as_the_cli_flags(
+def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     work: Path, cli: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A Slurm array task (task 1 of 2) with adaptive sampling from Python writes what the CLI
-    writes with ``--shard 1/2 --noise-threshold 0.05``: the second scene only, same bytes."""
+    """A Slurm array task (task 1 of 2) with adaptive sampling and denoised copies from Python
+    writes what the CLI writes with ``--shard 1/2 --noise-threshold 0.05 --denoised``: the
+    second scene only, same bytes."""
     monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "1")
     monkeypatch.setenv("SLURM_ARRAY_TASK_COUNT", "2")
     py = work / "py_shard"
     report = ballast_synth.generate(
-        work / "tiny.toml", out=py, noise_threshold=0.05, threads=2, progress=False
+        work / "tiny.toml",
+        out=py,
+        noise_threshold=0.05,
+        denoised=True,
+        threads=2,
+        progress=False,
     )
     assert report["generated"] == ["s00001-fi39"], report
     monkeypatch.delenv("SLURM_ARRAY_TASK_ID")
@@ -70,7 +76,7 @@ def test_the_scheduler_shard_and_noise_threshold_work_as_the_cli_flags(
     c = work / "cli_shard"
     subprocess.run(
         [str(cli), "generate", "--config", str(work / "tiny.toml"), "--out", str(c),
-         "--shard", "1/2", "--noise-threshold", "0.05", "--threads", "2"],
+         "--shard", "1/2", "--noise-threshold", "0.05", "--denoised", "--threads", "2"],
         check=True,
         capture_output=True,
     )
@@ -78,6 +84,9 @@ def test_the_scheduler_shard_and_noise_threshold_work_as_the_cli_flags(
     assert sorted(a) == sorted(b)
     assert [k for k in a if a[k] != b[k]] == []
     assert "noise_threshold = 0.05" in (py / "config.toml").read_text()
+    assert "denoised = true" in (py / "config.toml").read_text()
+    raw = sorted(k for k in a if k.endswith(".png") and "/rgb_" in k and "_denoised" not in k)
+    assert raw and all(k.replace(".png", "_denoised.png") in a for k in raw), sorted(a)
 
 
 def test_a_bad_config_raises_naming_key_and_line_and_completed_scenes_stay(

@@ -44,6 +44,7 @@ def generate(
     resolution: Optional[int] = None,
     spp: Optional[int] = None,
     noise_threshold: Optional[float] = None,
+    denoised: Optional[bool] = None,
     shard: Optional[str] = None,
     shards: Optional[int] = None,
     threads: Optional[int] = None,
@@ -55,8 +56,9 @@ def generate(
     ``config`` is a TOML file path, a dict with the TOML file's structure (relative paths in it
     resolve against the current directory), or ``None`` for the built-in defaults. ``scenes``
     (per gradation), ``seed``, ``fi`` (the paper's gradations by fouling index), ``resolution``,
-    ``spp`` and ``noise_threshold`` (adaptive sampling, ``render.noise_threshold``) override the
-    config as the CLI flags do; ``shard`` is ``"K/N"``, by default taken like the CLI's from a
+    ``spp``, ``noise_threshold`` (adaptive sampling, ``render.noise_threshold``) and ``denoised``
+    (a denoised copy ``rgb_<lighting>_denoised.png`` beside each raw image,
+    ``outputs.denoised``) override the config as the CLI flags do; ``shard`` is ``"K/N"``, by default taken like the CLI's from a
     Slurm array task (``SLURM_ARRAY_TASK_ID`` / ``SLURM_ARRAY_TASK_COUNT``) or a Kubernetes
     Indexed Job (``JOB_COMPLETION_INDEX`` of ``shards``), else all scenes. ``threads`` sizes the worker pool once per
     process. ``progress`` prints one line per stage and scene on stderr. The GIL is released while the scenes are made.
@@ -79,6 +81,7 @@ def generate(
         resolution=resolution,
         spp=spp,
         noise_threshold=noise_threshold,
+        denoised=denoised,
         shard=shard,
         shards=shards,
         threads=threads,

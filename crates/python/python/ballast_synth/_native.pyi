@@ -22,6 +22,7 @@ def generate(
     resolution: Optional[int] = ...,
     spp: Optional[int] = ...,
     noise_threshold: Optional[float] = ...,
+    denoised: Optional[bool] = ...,
     shard: Optional[str] = ...,
     shards: Optional[int] = ...,
     threads: Optional[int] = ...,
