@@ -345,9 +345,8 @@ fn render_view(
             )
             .map_err(|e| e.to_string())?;
             if denoised {
-                let named =
-                    denoise_output(&mut out, prepared.backend(), &DenoiseSettings::default())
-                        .map_err(|e| format!("outputs.denoised: {e}"))?;
+                let named = denoise_output(&mut out, &DenoiseSettings::default())
+                    .map_err(|e| format!("outputs.denoised: {e}"))?;
                 output::write_photos(
                     &named,
                     &out.passes.depth,

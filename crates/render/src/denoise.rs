@@ -34,7 +34,6 @@ use std::borrow::Borrow;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::accel::Backend;
 use crate::film::Film;
 use crate::render::RenderOutput;
 use crate::{RenderError, Result};
@@ -144,21 +143,14 @@ pub fn denoise<F: Borrow<Film>>(
 }
 
 /// The denoised copies of `out`'s images, named `<lighting>_denoised`, from the guides the
-/// render gathered ([`crate::RenderSettings::guides`]), which it takes from `out` and frees.
-/// The time goes to `out.stats.denoise_seconds`. `backend` rendered `out`: the error says so
-/// when it gathered no guides (the GPU backend gathers none).
-pub fn denoise_output(
-    out: &mut RenderOutput,
-    backend: Backend,
-    s: &DenoiseSettings,
-) -> Result<Vec<(String, Film)>> {
+/// render gathered ([`crate::RenderSettings::guides`], on every backend), which it takes from
+/// `out` and frees. The time goes to `out.stats.denoise_seconds`.
+pub fn denoise_output(out: &mut RenderOutput, s: &DenoiseSettings) -> Result<Vec<(String, Film)>> {
     let t = std::time::Instant::now();
     let guides = out.guides.take().ok_or_else(|| {
-        RenderError::InvalidSetting(format!(
-            "the {} renderer gathers no denoising guides (albedo, normal, variance); render \
-             on the CPU (BALLAST_ACCEL=obvhs) for a denoised copy",
-            backend.name()
-        ))
+        RenderError::InvalidSetting(
+            "denoise: the render gathered no guides (RenderSettings::guides was off)".into(),
+        )
     })?;
     let films: Vec<&Film> = out.images.iter().map(|(_, f)| f).collect();
     let clean = denoise(&films, &guides, s)?;

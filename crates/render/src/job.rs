@@ -226,7 +226,7 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
             job.exposure_ev,
         )?);
         if job.denoised {
-            let named = denoise_output(&mut out, prepared.backend(), &DenoiseSettings::default())?;
+            let named = denoise_output(&mut out, &DenoiseSettings::default())?;
             let photos = vec![
                 Photo {
                     exposure_ev: job.exposure_ev,

@@ -8,12 +8,15 @@
 
 use ballast_render::accel::Backend;
 use ballast_render::camera::Camera;
+use ballast_render::denoise::{denoise, DenoiseSettings};
 use ballast_render::integrator::PathSettings;
-use ballast_render::light::LightingSpec;
+use ballast_render::light::{LightSetup, LightingSpec};
 use ballast_render::material::{Look, Material};
-use ballast_render::quality::agreement;
+use ballast_render::quality::{agreement, rel_mse};
 use ballast_render::test_scene::{rock_scene, scatter_grains, white_furnace};
-use ballast_render::{Container, PreparedScene, RenderError, RenderScene, RenderSettings};
+use ballast_render::{
+    render_window, Container, PixelRect, PreparedScene, RenderError, RenderScene, RenderSettings,
+};
 
 /// The scene prepared on the GPU, or `None` (with a notice) when this machine has no adapter
 /// and `CI` is unset.
@@ -224,4 +227,128 @@ fn adaptive_sampling_is_refused_with_a_way_back_to_the_cpu() {
         e.contains("adaptive") && e.contains("BALLAST_ACCEL=obvhs"),
         "{e}"
     );
+}
+
+#[test]
+fn gpu_guides_agree_with_the_cpu_guides() {
+    let scene = mixed_scene();
+    let Some(gpu) = on_gpu(&scene) else {
+        return;
+    };
+    let cpu = PreparedScene::build_with(&scene, Backend::Obvhs).unwrap();
+    let cam = Camera::top_down_pinhole(&scene.container, 32, 32, 40.0);
+    let lightings = [LightingSpec::default_sun(), LightingSpec::Overcast];
+    let with_guides = |spp, seed| RenderSettings {
+        guides: true,
+        ..settings(spp, seed)
+    };
+    let render = |p: &PreparedScene, s: &RenderSettings| {
+        ballast_render::render(p, &cam, &lightings, s).unwrap()
+    };
+    let g = render(&gpu, &with_guides(16, 1));
+    // Gathering them leaves the GPU's images the same bytes, as on the CPU.
+    let plain = render(&gpu, &settings(16, 1));
+    assert!(plain.guides.is_none());
+    for (a, b) in plain.images.iter().zip(&g.images) {
+        assert_eq!(a.1.bits(), b.1.bits(), "{}", a.0);
+    }
+    let c = render(&cpu, &with_guides(16, 1));
+    let (gg, cg) = (
+        g.guides.as_ref().expect("GPU guides"),
+        c.guides.as_ref().unwrap(),
+    );
+    let n = gg.albedo.len();
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+    // Albedo and normal of the first hits: the same surfaces under the same pixel jitter, so
+    // nearly the same per pixel (pixels on an edge mix their surfaces in other proportions).
+    let albedo_off = (0..n)
+        .map(|p| (gg.albedo[p] - cg.albedo[p]).abs().element_sum() / 3.0)
+        .sum::<f32>()
+        / (0..n)
+            .map(|p| cg.albedo[p].element_sum() / 3.0)
+            .sum::<f32>();
+    let normal_agree = mean(
+        &(0..n)
+            .map(|p| {
+                let (a, b) = (gg.normal[p], cg.normal[p]);
+                if a.length() > 0.5 && b.length() > 0.5 {
+                    a.normalize().dot(b.normalize())
+                } else {
+                    (a.length() < 0.5) as u32 as f32 * (b.length() < 0.5) as u32 as f32
+                }
+            })
+            .collect::<Vec<_>>(),
+    );
+    eprintln!("albedo off {albedo_off:.4}, normal agreement {normal_agree:.4}");
+    assert!(albedo_off < 0.05, "albedo guides differ by {albedo_off}");
+    assert!(normal_agree > 0.95, "normal guides agree {normal_agree}");
+    for k in 0..lightings.len() {
+        let name = &g.images[k].0;
+        // Sun visibility: the share of first-vertex sun samples that reached the sun; the
+        // sunless lighting reads one half on surfaces, as on the CPU.
+        let (vg, vc) = (mean(&gg.visibility[k]), mean(&cg.visibility[k]));
+        eprintln!("{name}: visibility gpu {vg:.4}, cpu {vc:.4}");
+        assert!(
+            (vg - vc).abs() < 0.03,
+            "{name}: visibility {vg} against {vc}"
+        );
+        // The variance of the mean estimates the same noise.
+        let var = |v: &[glam::Vec3]| v.iter().map(|x| x.element_sum() as f64).sum::<f64>();
+        let ratio = var(&gg.variance[k]) / var(&cg.variance[k]);
+        eprintln!("{name}: variance gpu / cpu {ratio:.3}");
+        assert!(
+            (0.7..1.43).contains(&ratio),
+            "{name}: variance ratio {ratio}"
+        );
+    }
+}
+
+#[test]
+fn the_gpu_guides_denoise_the_gpu_image() {
+    // The scene and window of the CPU's test (tests/denoise.rs): stones tens of pixels wide.
+    let mut scene = rock_scene(30, 0.3, true, 4);
+    scatter_grains(&mut scene, 300, 4);
+    let Some(gpu) = on_gpu(&scene) else {
+        return;
+    };
+    let cpu = PreparedScene::build_with(&scene, Backend::Obvhs).unwrap();
+    let cam = Camera::top_down_pinhole(&scene.container, 240, 240, 40.0);
+    let rect = PixelRect {
+        x0: 100,
+        y0: 100,
+        width: 40,
+        height: 40,
+    };
+    let setups = LightSetup::build_all(&[
+        LightingSpec::default_sun(),
+        LightingSpec::Shade { turbidity: 3.0 },
+    ])
+    .unwrap();
+    let window = |p: &PreparedScene, spp, seed, guides| {
+        let s = RenderSettings {
+            guides,
+            ..settings(spp, seed)
+        };
+        render_window(p, &cam, &setups, &s, rect).unwrap()
+    };
+    let reference = window(&cpu, 512, 99, false);
+    let noisy = window(&gpu, 8, 5, true);
+    let clean = denoise(
+        &noisy.films,
+        noisy.guides.as_ref().expect("GPU guides"),
+        &DenoiseSettings::default(),
+    )
+    .unwrap();
+    for (k, raw) in noisy.films.iter().enumerate() {
+        let name = &setups[k].name;
+        let r = &reference.films[k];
+        let (e_raw, e_dn) = (rel_mse(raw, r).unwrap(), rel_mse(&clean[k], r).unwrap());
+        eprintln!("{name}: relMSE {e_dn:.5} denoised against {e_raw:.5} raw");
+        // The CPU test's bounds (there: sun 0.70x, shade 0.25x).
+        let bound = if setups[k].sun.is_some() { 0.8 } else { 0.5 };
+        assert!(
+            e_dn < bound * e_raw,
+            "{name}: relMSE {e_dn:.5} denoised against {e_raw:.5} raw"
+        );
+    }
 }

@@ -39,6 +39,7 @@ use wgpu::util::DeviceExt;
 
 use crate::accel::InstanceRecord;
 use crate::camera::{Camera, Projection};
+use crate::denoise::Guides;
 use crate::film::Film;
 use crate::geometry::SceneGeometry;
 use crate::light::LightSetup;
@@ -69,6 +70,11 @@ pub struct GpuRenderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
     pipeline: wgpu::ComputePipeline,
+    /// The kernel that also gathers the denoiser's guides (`GUIDES` in trace.wgsl), made on
+    /// the first render that asks for them.
+    guides_pipeline: std::sync::OnceLock<wgpu::ComputePipeline>,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
     nodes: wgpu::Buffer,
     tris: wgpu::Buffer,
@@ -364,18 +370,14 @@ impl GpuRenderer {
             bind_group_layouts: &[Some(&layout)],
             ..Default::default()
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("trace"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = trace_pipeline(&device, &pipeline_layout, &module, false);
         Ok(GpuRenderer {
             device,
             queue,
             pipeline,
+            guides_pipeline: std::sync::OnceLock::new(),
+            module,
+            pipeline_layout,
             layout,
             nodes,
             tris,
@@ -502,6 +504,26 @@ fn open_device() -> Result<(wgpu::Device, wgpu::Queue, DeviceInfo, u32)> {
     Ok((device, queue, info, per_dispatch))
 }
 
+/// The radiance kernel, with or without the denoiser's guides.
+fn trace_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    guides: bool,
+) -> wgpu::ComputePipeline {
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(if guides { "trace with guides" } else { "trace" }),
+        layout: Some(layout),
+        module,
+        entry_point: Some("main"),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants: &[("GUIDES", guides as u32 as f64)],
+            ..Default::default()
+        },
+        cache: None,
+    })
+}
+
 /// The kernel's parameter block for one dispatch (layout of `Params` in trace.wgsl).
 struct Dispatch<'a> {
     camera: &'a Camera,
@@ -558,8 +580,9 @@ impl GpuRenderer {
     }
 
     /// Renders one tile: every sample of every pixel, in dispatches of about
-    /// [`PATHS_PER_DISPATCH`] paths. Returns per-pixel sums (pixel-major, then lighting) and
-    /// ray counts.
+    /// [`PATHS_PER_DISPATCH`] paths. Returns per-pixel sums (pixel-major, then the kernel's
+    /// `accum` entries: lightings, and with guides their squared deviations and the first
+    /// hit's albedo and normal; four floats each) and ray counts.
     fn render_tile(
         &self,
         camera: &Camera,
@@ -571,7 +594,8 @@ impl GpuRenderer {
     ) -> Result<(Vec<f32>, Vec<u32>)> {
         let pixels = (tile.width * tile.height) as u64;
         let nl = lights.len() as u64;
-        let accum_size = pixels * nl * 16;
+        let stride = if settings.guides { 2 * nl + 2 } else { nl };
+        let accum_size = pixels * stride * 16;
         let rays_size = pixels * 4;
         let usage = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_SRC
@@ -617,6 +641,13 @@ impl GpuRenderer {
                 resource: b.as_entire_binding(),
             }),
         });
+        let pipeline = if settings.guides {
+            self.guides_pipeline.get_or_init(|| {
+                trace_pipeline(&self.device, &self.pipeline_layout, &self.module, true)
+            })
+        } else {
+            &self.pipeline
+        };
         // Fresh buffers are zeroed by wgpu: the sums start at 0.
         let per_dispatch = (PATHS_PER_DISPATCH / pixels)
             .clamp(1, self.max_samples_per_dispatch.min(settings.spp) as u64)
@@ -641,7 +672,7 @@ impl GpuRenderer {
                     label: Some("trace"),
                     timestamp_writes: None,
                 });
-                pass.set_pipeline(&self.pipeline);
+                pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(tile.width.div_ceil(8), tile.height.div_ceil(8), 1);
             }
@@ -732,6 +763,10 @@ impl Renderer for GpuRenderer {
             .iter()
             .map(|l| Film::new(rect.width, rect.height, l.horizontal_irradiance()))
             .collect();
+        let mut guides = settings
+            .guides
+            .then(|| Guides::new(rect.width, rect.height, nl));
+        let stride = if settings.guides { 2 * nl + 2 } else { nl };
         let mut total_rays = 0u64;
         let tiles_x = rect.width.div_ceil(TILE);
         let tiles_y = rect.height.div_ceil(TILE);
@@ -746,15 +781,35 @@ impl Renderer for GpuRenderer {
                 };
                 let (sums, counts) =
                     self.render_tile(camera, lights, settings, tile, &light_buf, &env_buf)?;
-                let inv = 1.0 / settings.spp as f32;
+                let n = settings.spp as f32;
+                let entry = |lp: usize, e: usize| {
+                    let s = &sums[(lp * stride + e) * 4..(lp * stride + e + 1) * 4];
+                    (glam::Vec3::new(s[0], s[1], s[2]), s[3])
+                };
                 for py in 0..tile.height as usize {
                     for px in 0..tile.width as usize {
                         let lp = py * tile.width as usize + px;
                         let gx = (tile.x0 - rect.x0) as usize + px;
                         let gy = (tile.y0 - rect.y0) as usize + py;
+                        let gp = gy * w + gx;
                         for (k, film) in films.iter_mut().enumerate() {
-                            let s = &sums[(lp * nl + k) * 4..(lp * nl + k) * 4 + 3];
-                            film.pixels[gy * w + gx] = glam::Vec3::new(s[0], s[1], s[2]) * inv;
+                            film.pixels[gp] = entry(lp, k).0 / n;
+                        }
+                        if let Some(g) = guides.as_mut() {
+                            // As the CPU's guides: the sample variance over the count, and a
+                            // pixel none of whose samples tried the sun reads half lit.
+                            for k in 0..nl {
+                                let (m2, lit) = entry(lp, nl + k);
+                                let tried = entry(lp, k).1;
+                                g.variance[k][gp] = if settings.spp > 1 {
+                                    (m2 / ((n - 1.0) * n)).max(glam::Vec3::ZERO)
+                                } else {
+                                    glam::Vec3::ZERO
+                                };
+                                g.visibility[k][gp] = if tried > 0.0 { lit / tried } else { 0.5 };
+                            }
+                            g.albedo[gp] = entry(lp, 2 * nl).0 / n;
+                            g.normal[gp] = entry(lp, 2 * nl + 1).0 / n;
                         }
                         total_rays += counts[lp] as u64;
                     }
@@ -776,7 +831,7 @@ impl Renderer for GpuRenderer {
             samples_per_pixel: vec![settings.spp; w * h],
             rays: total_rays,
             samples,
-            guides: None,
+            guides,
         })
     }
 

@@ -92,6 +92,10 @@ struct Params {
     spp: u32, // samples per pixel of the whole render: the sampler's point count
 }
 
+// Also gather the denoiser's guides (see `accum`). A pipeline constant, so the plain pipeline
+// keeps none of their per-pixel state in registers.
+override GUIDES: bool = false;
+
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> nodes: array<Node>; // TLAS first (root 0), then BLASes
 @group(0) @binding(2) var<storage, read> tris: array<vec4f>; // 3 vertices per triangle, shape frame
@@ -101,7 +105,11 @@ struct Params {
 @group(0) @binding(6) var<storage, read> heights: array<f32>;
 @group(0) @binding(7) var<storage, read> env: array<f32>;
 @group(0) @binding(8) var<storage, read> lights: array<Light>;
-@group(0) @binding(9) var<storage, read_write> accum: array<vec4f>; // (pixel * lights + k): rgb sum
+// Per pixel `stride` entries (lights, or 2 lights + 2 with guides): k < lights the rgb sum of
+// lighting k, with guides its first-vertex sun samples in w; then per lighting the rgb sum of
+// squared deviations (Welford) and in w the sun samples that reached the sun; then the sums of
+// first-hit albedo and normal.
+@group(0) @binding(9) var<storage, read_write> accum: array<vec4f>;
 @group(0) @binding(10) var<storage, read_write> ray_counts: array<u32>; // per pixel
 
 // ---- random numbers: a pure function of (seed, pixel, sample, dimension) ----
@@ -730,12 +738,35 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
     let pixel = y * params.image_width + x;
     let local_pixel = gid.y * params.tile_w + gid.x;
     let nl = min(params.light_count, MAX_LIGHTS);
+    let guides = GUIDES;
+    let stride = select(nl, 2u * nl + 2u, guides);
+    let base = local_pixel * stride;
     var acc: array<vec3f, MAX_LIGHTS>;
+    // With guides: per lighting the squared deviations and the first-vertex sun samples tried
+    // and lit, and the first hit's albedo and normal summed.
+    var m2: array<vec3f, MAX_LIGHTS>;
+    var tried: array<f32, MAX_LIGHTS>;
+    var lit: array<f32, MAX_LIGHTS>;
+    var albedo_sum = vec3f(0.0);
+    var normal_sum = vec3f(0.0);
     for (var k = 0u; k < nl; k++) {
-        acc[k] = accum[local_pixel * nl + k].xyz;
+        let a = accum[base + k];
+        acc[k] = a.xyz;
+        if guides {
+            tried[k] = a.w;
+            let b = accum[base + nl + k];
+            m2[k] = b.xyz;
+            lit[k] = b.w;
+        }
+    }
+    if guides {
+        albedo_sum = accum[base + 2u * nl].xyz;
+        normal_sum = accum[base + 2u * nl + 1u].xyz;
     }
     var rays = ray_counts[local_pixel];
     for (var n = params.sample_begin; n < params.sample_end; n++) {
+        // With guides, this sample's radiance per lighting, for its squared deviation.
+        var one: array<vec3f, MAX_LIGHTS>;
         var rng = rng_new(pixel, n);
         let j = rng_2d(&rng);
         // Camera ray through (x + jx - 0.5, y + jy - 0.5), as Camera::generate_ray.
@@ -754,6 +785,14 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
             rays += 1u;
             let hit = trace(o, d, BIG, false);
             if hit.t >= BIG {
+                if guides && depth == 0u {
+                    // The camera sees the sky: albedo one, no normal, sun seen (as the CPU).
+                    albedo_sum += vec3f(1.0);
+                    for (var k = 0u; k < nl; k++) {
+                        tried[k] += 1.0;
+                        lit[k] += 1.0;
+                    }
+                }
                 let dn = normalize(d);
                 for (var k = 0u; k < nl; k++) {
                     let l = lights[k];
@@ -770,6 +809,9 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                         le += l.sun_radiance * w_sun;
                     }
                     acc[k] += beta * le;
+                    if guides {
+                        one[k] += beta * le;
+                    }
                 }
                 break;
             }
@@ -817,6 +859,10 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
             if dot(ns, wo) <= 0.0 {
                 ns = ng;
             }
+            if guides && depth == 0u {
+                albedo_sum += albedo;
+                normal_sum += ns;
+            }
             let frame = frame_from_z(ns);
             let wo_l = to_local(frame, wo);
             let u_sun = rng_2d(&rng);
@@ -829,6 +875,9 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                 let l = lights[k];
                 let ps = l.sun_probability;
                 if u_sel < ps {
+                    if guides && depth == 0u {
+                        tried[k] += 1.0;
+                    }
                     let ss = sun_sample(l, u_sun);
                     let wi = ss.xyz;
                     let pdf = ss.w * ps;
@@ -838,8 +887,15 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                         if any(f != vec3f(0.0)) {
                             rays += 1u;
                             if trace(spawn(p, ng, wi), wi, BIG, true).t >= BIG {
+                                if guides && depth == 0u {
+                                    lit[k] += 1.0;
+                                }
                                 let w = power_heuristic(pdf, on_pdf(wo_l, wi_l));
-                                acc[k] += beta * f * wi_l.z * l.sun_radiance * (w / pdf);
+                                let c = beta * f * wi_l.z * l.sun_radiance * (w / pdf);
+                                acc[k] += c;
+                                if guides {
+                                    one[k] += c;
+                                }
                             }
                         }
                     }
@@ -856,7 +912,11 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                                 rays += 1u;
                                 if trace(spawn(p, ng, wi), wi, BIG, true).t >= BIG {
                                     let w = power_heuristic(pdf, on_pdf(wo_l, wi_l));
-                                    acc[k] += beta * f * wi_l.z * le * (w / pdf);
+                                    let c = beta * f * wi_l.z * le * (w / pdf);
+                                    acc[k] += c;
+                                    if guides {
+                                        one[k] += c;
+                                    }
                                 }
                             }
                         }
@@ -889,9 +949,31 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
             o = spawn(p, ng, wi);
             d = wi;
         }
+        // Welford's update of the squared deviations from the running mean (n samples
+        // before this one): no cancellation between large sums of squares.
+        if guides {
+            // `acc` already holds this sample (the sums are the plain pipeline's, so the raw
+            // images keep their bytes); the mean before it is of the n samples before.
+            let count = f32(n);
+            for (var k = 0u; k < nl; k++) {
+                var old_mean = one[k];
+                if n > 0u {
+                    old_mean = (acc[k] - one[k]) / count;
+                }
+                let new_mean = acc[k] / (count + 1.0);
+                m2[k] += (one[k] - old_mean) * (one[k] - new_mean);
+            }
+        }
     }
     for (var k = 0u; k < nl; k++) {
-        accum[local_pixel * nl + k] = vec4f(acc[k], 0.0);
+        accum[base + k] = vec4f(acc[k], tried[k]);
+        if guides {
+            accum[base + nl + k] = vec4f(m2[k], lit[k]);
+        }
+    }
+    if guides {
+        accum[base + 2u * nl] = vec4f(albedo_sum, 0.0);
+        accum[base + 2u * nl + 1u] = vec4f(normal_sum, 0.0);
     }
     ray_counts[local_pixel] = rays;
 }
