@@ -32,7 +32,7 @@
 //! and relMSE per lighting. `BENCH_THREADS` (0 = all cores). Results also go to
 //! target/render-quality/results.jsonl.
 //!
-//! Denoiser (`BENCH_DENOISE=1`): the fixed-spp renders also gather the guides, and each window
+//! Denoiser (`BENCH_DENOISE=1`): the fixed-spp and adaptive renders also gather the guides, and each window
 //! is denoised on its own (`ballast_render::denoise`, its defaults, each overridable:
 //! `BENCH_DN_RADIUS`, `BENCH_DN_PATCH`, `BENCH_DN_K`, `BENCH_DN_SN`, `BENCH_DN_SA`,
 //! `BENCH_DN_SV`, `BENCH_DN_REG`, `BENCH_DN_RIDGE`); a second row gives the denoised relMSE and
@@ -426,6 +426,7 @@ fn main() {
                         threshold: t,
                         min_spp,
                     }),
+                    guides: denoise_on,
                     ..base_settings.clone()
                 },
             ));
