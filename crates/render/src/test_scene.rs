@@ -367,3 +367,77 @@ pub fn white_furnace(
         object_pixels: out.passes.instance.iter().filter(|&&i| i > 0).count(),
     })
 }
+
+/// The denoiser's test case ([`crate::denoise`], its CPU and GPU tests): 30 rocks with 300
+/// grains on fines, lit by the sun and by a clear sky alone, seen through a 40 x 40 window of a
+/// 240 px top camera, fine enough that stones span tens of pixels as in a real scene (a 0.4 mm
+/// pixel at the paper camera), not a thumbnail whose pixels each hold an edge.
+pub struct DenoiseCase {
+    /// The scene.
+    pub scene: RenderScene,
+    /// The camera.
+    pub camera: crate::camera::Camera,
+    /// The window of the camera that is rendered.
+    pub window: crate::PixelRect,
+    /// Sun, then shade.
+    pub lightings: Vec<crate::light::LightingSpec>,
+}
+
+/// See [`DenoiseCase`].
+pub fn denoise_case() -> DenoiseCase {
+    let mut scene = rock_scene(30, 0.3, true, 4);
+    scatter_grains(&mut scene, 300, 4);
+    let camera = crate::camera::Camera::top_down_pinhole(&scene.container, 240, 240, 40.0);
+    DenoiseCase {
+        scene,
+        camera,
+        window: crate::PixelRect {
+            x0: 100,
+            y0: 100,
+            width: 40,
+            height: 40,
+        },
+        lightings: vec![
+            crate::light::LightingSpec::default_sun(),
+            crate::light::LightingSpec::Shade { turbidity: 3.0 },
+        ],
+    }
+}
+
+/// Checks denoised images `clean` of `raw` against `reference` (one per lighting of
+/// `setups`): relMSE below 0.8x the raw image's under a sun and 0.5x under a sky alone (on the
+/// CPU, [`denoise_case`] at 8 spp measured sun 0.0019 against 0.0027, shade 0.0038 against
+/// 0.0150: the sun image's error is mostly its sharp shadow edges and bump shading, which the
+/// guides keep, so it gains least), and means within 3% of the reference beyond the raw
+/// image's own offset (denoising moves light around, it does not make or lose it). Returns
+/// the relMSE pairs (raw, denoised), or what failed.
+pub fn check_denoised(
+    setups: &[crate::light::LightSetup],
+    raw: &[crate::film::Film],
+    clean: &[crate::film::Film],
+    reference: &[crate::film::Film],
+) -> Result<Vec<(f64, f64)>, String> {
+    let mut errors = Vec::new();
+    for (k, l) in setups.iter().enumerate() {
+        let name = &l.name;
+        let (r, raw, dn) = (&reference[k], &raw[k], &clean[k]);
+        let err = |f| crate::quality::rel_mse(f, r).map_err(|e| format!("{name}: {e}"));
+        let (e_raw, e_dn) = (err(raw)?, err(dn)?);
+        let bound = if l.sun.is_some() { 0.8 } else { 0.5 };
+        if e_dn >= bound * e_raw {
+            return Err(format!(
+                "{name}: relMSE {e_dn:.5} denoised against {e_raw:.5} raw"
+            ));
+        }
+        let (m_raw, m_dn, m_ref) = (raw.mean(), dn.mean(), r.mean());
+        for c in 0..3 {
+            if (m_dn[c] - m_ref[c]).abs() >= 0.03 * m_ref[c] + (m_raw[c] - m_ref[c]).abs() {
+                return Err(format!(
+                    "{name}: mean {m_dn} denoised, {m_raw} raw, {m_ref} reference"
+                ));
+            }
+        }
+        errors.push((e_raw, e_dn));
+    }
+    Ok(errors)
+}

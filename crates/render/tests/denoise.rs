@@ -7,9 +7,10 @@ use ballast_render::denoise::{denoise, DenoiseSettings, Guides};
 use ballast_render::film::Film;
 use ballast_render::integrator::PathSettings;
 use ballast_render::light::{LightSetup, LightingSpec};
-use ballast_render::quality::rel_mse;
-use ballast_render::test_scene::{cube_on_floor, rock_scene, scatter_grains};
-use ballast_render::{render_window, PixelRect, PreparedScene, RenderScene, RenderSettings};
+use ballast_render::test_scene::{
+    check_denoised, cube_on_floor, denoise_case, rock_scene, scatter_grains,
+};
+use ballast_render::{render_window, PreparedScene, RenderScene, RenderSettings};
 
 fn settings(spp: u32, seed: u64, guides: bool) -> RenderSettings {
     RenderSettings {
@@ -79,20 +80,12 @@ fn gathering_guides_leaves_the_images_bytes_alone() {
 
 #[test]
 fn denoised_images_are_closer_to_the_reference_than_the_raw_ones() {
-    let scene = rocks();
-    let prepared = PreparedScene::build(&scene).unwrap();
-    // A window of a camera fine enough that stones span tens of pixels, as in a real scene
-    // (a 0.4 mm pixel at the paper camera), not a thumbnail whose pixels each hold an edge.
-    let cam = Camera::top_down_pinhole(&scene.container, 240, 240, 40.0);
-    let rect = PixelRect {
-        x0: 100,
-        y0: 100,
-        width: 40,
-        height: 40,
-    };
-    let setups = LightSetup::build_all(&lightings()).unwrap();
+    let case = denoise_case();
+    let prepared = PreparedScene::build(&case.scene).unwrap();
+    let setups = LightSetup::build_all(&case.lightings).unwrap();
     let window = |spp, seed, guides| {
-        render_window(&prepared, &cam, &setups, &settings(spp, seed, guides), rect).unwrap()
+        let s = settings(spp, seed, guides);
+        render_window(&prepared, &case.camera, &setups, &s, case.window).unwrap()
     };
     let reference = window(512, 99, false);
     let noisy = window(8, 5, true);
@@ -102,27 +95,8 @@ fn denoised_images_are_closer_to_the_reference_than_the_raw_ones() {
         &DenoiseSettings::default(),
     )
     .unwrap();
-    for (k, raw) in noisy.films.iter().enumerate() {
-        let name = &setups[k].name;
-        let r = &reference.films[k];
-        let (e_raw, e_dn) = (rel_mse(raw, r).unwrap(), rel_mse(&clean[k], r).unwrap());
-        // Measured: sun 0.0019 against 0.0027, shade 0.0038 against 0.0150. The sun image's
-        // error is mostly its sharp shadow edges and bump shading, which the guides keep, so it
-        // gains least.
-        let bound = if setups[k].sun.is_some() { 0.8 } else { 0.5 };
-        assert!(
-            e_dn < bound * e_raw,
-            "{name}: relMSE {e_dn:.5} denoised against {e_raw:.5} raw"
-        );
-        // Denoising moves light around, it does not make or lose it.
-        let (m_raw, m_dn, m_ref) = (raw.mean(), clean[k].mean(), r.mean());
-        for c in 0..3 {
-            assert!(
-                (m_dn[c] - m_ref[c]).abs() < 0.03 * m_ref[c] + (m_raw[c] - m_ref[c]).abs(),
-                "{name}: mean {m_dn} denoised, {m_raw} raw, {m_ref} reference"
-            );
-        }
-    }
+    check_denoised(&setups, &noisy.films, &clean, &reference.films)
+        .unwrap_or_else(|e| panic!("{e}"));
 }
 
 #[test]

@@ -12,10 +12,12 @@ use ballast_render::denoise::{denoise, DenoiseSettings};
 use ballast_render::integrator::PathSettings;
 use ballast_render::light::{LightSetup, LightingSpec};
 use ballast_render::material::{Look, Material};
-use ballast_render::quality::{agreement, rel_mse};
-use ballast_render::test_scene::{rock_scene, scatter_grains, white_furnace};
+use ballast_render::quality::agreement;
+use ballast_render::test_scene::{
+    check_denoised, denoise_case, rock_scene, scatter_grains, white_furnace,
+};
 use ballast_render::{
-    render_window, Container, PixelRect, PreparedScene, RenderError, RenderScene, RenderSettings,
+    render_window, Container, PreparedScene, RenderError, RenderScene, RenderSettings,
 };
 
 /// The scene prepared on the GPU, or `None` (with a notice) when this machine has no adapter
@@ -305,31 +307,19 @@ fn gpu_guides_agree_with_the_cpu_guides() {
 
 #[test]
 fn the_gpu_guides_denoise_the_gpu_image() {
-    // The scene and window of the CPU's test (tests/denoise.rs): stones tens of pixels wide.
-    let mut scene = rock_scene(30, 0.3, true, 4);
-    scatter_grains(&mut scene, 300, 4);
-    let Some(gpu) = on_gpu(&scene) else {
+    // The CPU denoiser test's case and bounds (tests/denoise.rs), the reference from the CPU.
+    let case = denoise_case();
+    let Some(gpu) = on_gpu(&case.scene) else {
         return;
     };
-    let cpu = PreparedScene::build_with(&scene, Backend::Obvhs).unwrap();
-    let cam = Camera::top_down_pinhole(&scene.container, 240, 240, 40.0);
-    let rect = PixelRect {
-        x0: 100,
-        y0: 100,
-        width: 40,
-        height: 40,
-    };
-    let setups = LightSetup::build_all(&[
-        LightingSpec::default_sun(),
-        LightingSpec::Shade { turbidity: 3.0 },
-    ])
-    .unwrap();
+    let cpu = PreparedScene::build_with(&case.scene, Backend::Obvhs).unwrap();
+    let setups = LightSetup::build_all(&case.lightings).unwrap();
     let window = |p: &PreparedScene, spp, seed, guides| {
         let s = RenderSettings {
             guides,
             ..settings(spp, seed)
         };
-        render_window(p, &cam, &setups, &s, rect).unwrap()
+        render_window(p, &case.camera, &setups, &s, case.window).unwrap()
     };
     let reference = window(&cpu, 512, 99, false);
     let noisy = window(&gpu, 8, 5, true);
@@ -339,16 +329,7 @@ fn the_gpu_guides_denoise_the_gpu_image() {
         &DenoiseSettings::default(),
     )
     .unwrap();
-    for (k, raw) in noisy.films.iter().enumerate() {
-        let name = &setups[k].name;
-        let r = &reference.films[k];
-        let (e_raw, e_dn) = (rel_mse(raw, r).unwrap(), rel_mse(&clean[k], r).unwrap());
-        eprintln!("{name}: relMSE {e_dn:.5} denoised against {e_raw:.5} raw");
-        // The CPU test's bounds (there: sun 0.70x, shade 0.25x).
-        let bound = if setups[k].sun.is_some() { 0.8 } else { 0.5 };
-        assert!(
-            e_dn < bound * e_raw,
-            "{name}: relMSE {e_dn:.5} denoised against {e_raw:.5} raw"
-        );
-    }
+    let errors = check_denoised(&setups, &noisy.films, &clean, &reference.films)
+        .unwrap_or_else(|e| panic!("GPU: {e}"));
+    eprintln!("relMSE (raw, denoised) per lighting: {errors:?}");
 }
