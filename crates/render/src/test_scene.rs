@@ -441,3 +441,70 @@ pub fn check_denoised(
     }
     Ok(errors)
 }
+
+/// The adaptive-sampling case ([`crate::Adaptive`], its CPU and GPU tests): a 6 cm cube on a
+/// 0.4 m plane of albedo 0.5 under a sun alone at 35 degrees, 2 W/m^2, seen by a 40 x 40 top
+/// camera: the lit plane is converged after its first samples, the cube's shadow edge (sun
+/// visibility that changes across a pixel) never. Returns the scene, camera, lighting and the
+/// lit plane's radiance.
+pub fn shadow_edge_case() -> (
+    RenderScene,
+    crate::camera::Camera,
+    crate::light::LightingSpec,
+    f32,
+) {
+    let scene = cube_on_floor(0.4, 0.06);
+    let camera = crate::camera::Camera::top_down_pinhole(&scene.container, 40, 40, 40.0);
+    let (elevation, irradiance) = (35.0f32, 2.0);
+    let sun = crate::light::LightingSpec::SunOnly {
+        elevation_deg: elevation,
+        azimuth_deg: 20.0,
+        irradiance,
+    };
+    let lit = 0.5 / std::f32::consts::PI * irradiance * elevation.to_radians().sin();
+    (scene, camera, sun, lit)
+}
+
+/// Checks an adaptive render of [`shadow_edge_case`] (`lit`: its lit radiance) with batches
+/// of `min_spp`: at least 95% of the fully lit plane's pixels stopped by `2 min_spp` samples (one
+/// sun sample already says what every sample will; only light bounced off the cube differs), and
+/// the shadow-edge pixels (part of the pixel in the sun) took at least `8 min_spp` on average.
+/// Returns (flat pixels, edge pixels, the edge's mean samples), or what failed.
+pub fn check_adaptive_stops(
+    out: &crate::RenderOutput,
+    lit: f32,
+    min_spp: u32,
+) -> Result<(usize, usize, f64), String> {
+    let img = &out.images[0].1;
+    let (mut flat, mut flat_early, mut edge, mut edge_spp) = (0usize, 0usize, 0usize, 0u64);
+    for (k, p) in img.pixels.iter().enumerate() {
+        if out.passes.instance[k] != 0 {
+            continue; // the cube itself
+        }
+        let n = out.samples_per_pixel[k];
+        let r = p.x / lit;
+        if (r - 1.0).abs() < 0.01 {
+            flat += 1;
+            flat_early += (n <= 2 * min_spp) as usize;
+        } else if (0.1..0.9).contains(&r) {
+            edge += 1;
+            edge_spp += n as u64;
+        }
+    }
+    if flat <= 800 || edge < 10 {
+        return Err(format!("{flat} flat lit pixels, {edge} edge pixels"));
+    }
+    if (flat_early as f64) < 0.95 * flat as f64 {
+        return Err(format!(
+            "{flat_early} of {flat} flat lit pixels stopped by {} samples",
+            2 * min_spp
+        ));
+    }
+    let edge_mean = edge_spp as f64 / edge as f64;
+    if edge_mean < 8.0 * min_spp as f64 {
+        return Err(format!(
+            "shadow-edge pixels took {edge_mean:.1} samples on average"
+        ));
+    }
+    Ok((flat, edge, edge_mean))
+}

@@ -5,8 +5,10 @@
 use ballast_render::camera::Camera;
 use ballast_render::integrator::PathSettings;
 use ballast_render::light::{LightSetup, LightingSpec};
-use ballast_render::test_scene::{cube_on_floor, rock_scene, scatter_grains};
-use ballast_render::{Adaptive, PixelRect, PreparedScene, RenderScene, RenderSettings};
+use ballast_render::test_scene::{
+    check_adaptive_stops, rock_scene, scatter_grains, shadow_edge_case,
+};
+use ballast_render::{Adaptive, PixelRect, PreparedScene, RenderSettings};
 
 fn adaptive(spp: u32, threshold: f32, min_spp: u32, threads: usize) -> RenderSettings {
     RenderSettings {
@@ -132,58 +134,17 @@ fn bad_adaptive_settings_are_refused_with_the_value() {
     }
 }
 
-/// A white-ish plane (albedo 0.5) with a 6 cm cube standing on it.
-fn cube_on_plane() -> RenderScene {
-    cube_on_floor(0.4, 0.06)
-}
-
 #[test]
 fn flat_lit_plane_stops_early_while_the_shadow_edge_keeps_sampling() {
-    let scene = cube_on_plane();
+    let (scene, cam, sun, lit) = shadow_edge_case();
     let prepared = PreparedScene::build(&scene).unwrap();
-    let cam = Camera::top_down_pinhole(&scene.container, 40, 40, 40.0);
-    let (elevation, irradiance) = (35.0f32, 2.0);
-    let sun = [LightingSpec::SunOnly {
-        elevation_deg: elevation,
-        azimuth_deg: 20.0,
-        irradiance,
-    }];
     let (min_spp, max_spp) = (8, 256);
-    let out = ballast_render::render(&prepared, &cam, &sun, &adaptive(max_spp, 0.02, min_spp, 2))
-        .unwrap();
-    let lit = 0.5 / std::f32::consts::PI * irradiance * elevation.to_radians().sin();
-    let img = &out.images[0].1;
-    let (mut flat, mut flat_early, mut edge, mut edge_spp) = (0, 0, 0, 0u64);
-    for (k, p) in img.pixels.iter().enumerate() {
-        if out.passes.instance[k] != 0 {
-            continue; // the cube itself
-        }
-        let n = out.samples_per_pixel[k];
-        let r = p.x / lit;
-        if (r - 1.0).abs() < 0.01 {
-            flat += 1;
-            flat_early += (n <= 2 * min_spp) as u32;
-        } else if (0.1..0.9).contains(&r) {
-            // Part of the pixel in the sun, part in the cube's shadow.
-            edge += 1;
-            edge_spp += n as u64;
-        }
-    }
-    assert!(
-        flat > 800 && edge >= 10,
-        "{flat} flat lit pixels, {edge} edge pixels"
-    );
-    // Fully lit plane: one sun sample already says what every sample will (only light bounced
-    // off the cube differs), so nearly all of it stops at the first test.
-    assert!(
-        flat_early as f64 >= 0.95 * flat as f64,
-        "{flat_early} of {flat} flat lit pixels stopped by {} samples",
-        2 * min_spp
-    );
-    // The edge is binary visibility of the sun across the pixel: it keeps sampling.
-    let edge_mean = edge_spp as f64 / edge as f64;
-    assert!(
-        edge_mean >= 8.0 * min_spp as f64,
-        "shadow-edge pixels took {edge_mean:.1} samples on average"
-    );
+    let out = ballast_render::render(
+        &prepared,
+        &cam,
+        &[sun],
+        &adaptive(max_spp, 0.02, min_spp, 2),
+    )
+    .unwrap();
+    check_adaptive_stops(&out, lit, min_spp).unwrap_or_else(|e| panic!("{e}"));
 }

@@ -14,10 +14,12 @@ use ballast_render::light::{LightSetup, LightingSpec};
 use ballast_render::material::{Look, Material};
 use ballast_render::quality::agreement;
 use ballast_render::test_scene::{
-    check_denoised, denoise_case, rock_scene, scatter_grains, white_furnace,
+    check_adaptive_stops, check_denoised, denoise_case, rock_scene, scatter_grains,
+    shadow_edge_case, white_furnace,
 };
 use ballast_render::{
-    render_window, Container, PreparedScene, RenderError, RenderScene, RenderSettings,
+    render_window, Adaptive, Container, PixelRect, PreparedScene, RenderError, RenderScene,
+    RenderSettings,
 };
 
 /// The scene prepared on the GPU, or `None` (with a notice) when this machine has no adapter
@@ -210,25 +212,104 @@ fn the_same_seed_gives_the_same_bytes_on_the_gpu() {
 }
 
 #[test]
-fn adaptive_sampling_is_refused_with_a_way_back_to_the_cpu() {
-    let scene = mixed_scene();
-    let Some(p) = on_gpu(&scene) else {
+fn adaptive_sampling_on_the_gpu_stops_the_flat_plane_and_samples_the_shadow_edge() {
+    // The CPU test's case and checks (tests/adaptive.rs), at most 128 samples (lavapipe).
+    let (scene, cam, sun, lit) = shadow_edge_case();
+    let Some(gpu) = on_gpu(&scene) else {
         return;
     };
-    let cam = Camera::top_down_pinhole(&scene.container, 8, 8, 40.0);
-    let mut st = settings(8, 1);
-    st.adaptive = Some(ballast_render::Adaptive {
-        threshold: 0.1,
-        min_spp: 4,
-    });
-    let e = ballast_render::render(&p, &cam, &[LightingSpec::Overcast], &st)
-        .err()
-        .expect("adaptive sampling refused")
-        .to_string();
-    assert!(
-        e.contains("adaptive") && e.contains("BALLAST_ACCEL=obvhs"),
-        "{e}"
+    let min_spp = 8;
+    let s = RenderSettings {
+        adaptive: Some(Adaptive {
+            threshold: 0.02,
+            min_spp,
+        }),
+        ..settings(128, 21)
+    };
+    let out = ballast_render::render(&gpu, &cam, std::slice::from_ref(&sun), &s).unwrap();
+    let (flat, edge, edge_mean) =
+        check_adaptive_stops(&out, lit, min_spp).unwrap_or_else(|e| panic!("GPU: {e}"));
+    eprintln!("{flat} flat pixels, {edge} edge pixels at {edge_mean:.1} samples");
+    assert_eq!(
+        out.stats.samples,
+        out.samples_per_pixel.iter().map(|&n| n as u64).sum::<u64>()
     );
+    assert!(out
+        .samples_per_pixel
+        .iter()
+        .all(|&n| n % min_spp == 0 && n <= 128));
+}
+
+#[test]
+fn adaptive_gpu_renders_repeat_their_bytes_and_agree_with_the_cpu() {
+    let mut scene = rock_scene(30, 0.3, true, 4);
+    scatter_grains(&mut scene, 300, 4);
+    let Some(gpu) = on_gpu(&scene) else {
+        return;
+    };
+    let cpu = PreparedScene::build_with(&scene, Backend::Obvhs).unwrap();
+    let cam = Camera::top_down_pinhole(&scene.container, 28, 24, 40.0);
+    let l = [
+        LightingSpec::default_sun(),
+        LightingSpec::Shade { turbidity: 3.0 },
+    ];
+    let s = RenderSettings {
+        adaptive: Some(Adaptive {
+            threshold: 0.12,
+            min_spp: 8,
+        }),
+        ..settings(32, 3)
+    };
+    let a = ballast_render::render(&gpu, &cam, &l, &s).unwrap();
+    let b = ballast_render::render(&gpu, &cam, &l, &s).unwrap();
+    let c = ballast_render::render(&cpu, &cam, &l, &s).unwrap();
+    assert_eq!(a.samples_per_pixel, b.samples_per_pixel);
+    // A window is the same pixels (each pixel's stop reads its own samples only).
+    let rect = PixelRect {
+        x0: 5,
+        y0: 3,
+        width: 17,
+        height: 11,
+    };
+    let setups = LightSetup::build_all(&l).unwrap();
+    let win = render_window(&gpu, &cam, &setups, &s, rect).unwrap();
+    for k in 0..l.len() {
+        assert_eq!(
+            a.images[k].1.bits(),
+            b.images[k].1.bits(),
+            "{}",
+            a.images[k].0
+        );
+        for y in 0..rect.height as usize {
+            for x in 0..rect.width as usize {
+                let full = a.images[k].1.pixels[(y + 3) * 28 + x + 5];
+                let part = win.films[k].pixels[y * 17 + x];
+                assert_eq!(
+                    full.to_array().map(f32::to_bits),
+                    part.to_array().map(f32::to_bits)
+                );
+            }
+        }
+        // The GPU stops where the CPU does, up to each one's noise: about as many samples,
+        // and the same light.
+        let (ma, mc) = (a.images[k].1.mean(), c.images[k].1.mean());
+        assert!(
+            ((ma - mc) / mc).abs().max_element() < 0.03,
+            "{}: mean {ma} against {mc}",
+            a.images[k].0
+        );
+    }
+    let mean_spp = |o: &ballast_render::RenderOutput| {
+        o.samples_per_pixel.iter().map(|&n| n as f64).sum::<f64>()
+            / o.samples_per_pixel.len() as f64
+    };
+    let (sa, sc) = (mean_spp(&a), mean_spp(&c));
+    eprintln!("mean spp: gpu {sa:.1}, cpu {sc:.1}");
+    assert!(
+        (sa / sc - 1.0).abs() < 0.2,
+        "mean spp {sa} on the GPU against {sc} on the CPU"
+    );
+    assert!(sa > 8.0 && sa < 28.0, "mean spp {sa}: the stop did nothing");
 }
 
 #[test]

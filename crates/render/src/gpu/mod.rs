@@ -25,8 +25,9 @@
 //! camera), and its hashes differ from the CPU sampler's 64-bit ones, so GPU and CPU images
 //! agree statistically, not in bytes.
 //!
-//! Not on the GPU yet: adaptive sampling (refused with an error that says how to render on the
-//! CPU, `BALLAST_ACCEL=obvhs`).
+//! Adaptive sampling and the denoiser's guides are variants of the same kernel, chosen by
+//! pipeline constants; a pixel's adaptive stop reads nothing but its own samples, so it is as
+//! deterministic as the rest.
 
 use std::time::Instant;
 
@@ -70,9 +71,10 @@ pub struct GpuRenderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
     pipeline: wgpu::ComputePipeline,
-    /// The kernel that also gathers the denoiser's guides (`GUIDES` in trace.wgsl), made on
-    /// the first render that asks for them.
-    guides_pipeline: std::sync::OnceLock<wgpu::ComputePipeline>,
+    /// The kernel's other variants, each made on the first render that asks for it: with the
+    /// denoiser's guides (`GUIDES` in trace.wgsl), with adaptive sampling (`ADAPTIVE`), with
+    /// both; indexed by `guides + 2 adaptive - 1`.
+    variants: [std::sync::OnceLock<wgpu::ComputePipeline>; 3],
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
@@ -370,12 +372,12 @@ impl GpuRenderer {
             bind_group_layouts: &[Some(&layout)],
             ..Default::default()
         });
-        let pipeline = trace_pipeline(&device, &pipeline_layout, &module, false);
+        let pipeline = trace_pipeline(&device, &pipeline_layout, &module, false, false);
         Ok(GpuRenderer {
             device,
             queue,
             pipeline,
-            guides_pipeline: std::sync::OnceLock::new(),
+            variants: Default::default(),
             module,
             pipeline_layout,
             layout,
@@ -444,7 +446,7 @@ impl GpuRenderer {
                 .u(row_integral_offset)
                 .u(marginal_cdf_offset)
                 .f(e.integral)
-                .u(0);
+                .f(crate::tonemap::exposure(l.horizontal_irradiance(), 0.0));
         }
         (lw, env)
     }
@@ -504,20 +506,24 @@ fn open_device() -> Result<(wgpu::Device, wgpu::Queue, DeviceInfo, u32)> {
     Ok((device, queue, info, per_dispatch))
 }
 
-/// The radiance kernel, with or without the denoiser's guides.
+/// The radiance kernel, with or without the denoiser's guides and adaptive sampling.
 fn trace_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     module: &wgpu::ShaderModule,
     guides: bool,
+    adaptive: bool,
 ) -> wgpu::ComputePipeline {
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(if guides { "trace with guides" } else { "trace" }),
+        label: Some("trace"),
         layout: Some(layout),
         module,
         entry_point: Some("main"),
         compilation_options: wgpu::PipelineCompilationOptions {
-            constants: &[("GUIDES", guides as u32 as f64)],
+            constants: &[
+                ("GUIDES", guides as u32 as f64),
+                ("ADAPTIVE", adaptive as u32 as f64),
+            ],
             ..Default::default()
         },
         cache: None,
@@ -575,7 +581,12 @@ impl GpuRenderer {
             .f(zmin)
             .f(zmax)
             .u(d.settings.spp);
-        debug_assert_eq!(w.0.len(), 40);
+        let (min_spp, threshold) = d
+            .settings
+            .adaptive
+            .map_or((0, 0.0), |a| (a.min_spp, a.threshold));
+        w.u(min_spp).f(threshold).u(0).u(0);
+        debug_assert_eq!(w.0.len(), 44);
         w
     }
 
@@ -594,7 +605,11 @@ impl GpuRenderer {
     ) -> Result<(Vec<f32>, Vec<u32>)> {
         let pixels = (tile.width * tile.height) as u64;
         let nl = lights.len() as u64;
-        let stride = if settings.guides { 2 * nl + 2 } else { nl };
+        let stride = if settings.guides || settings.adaptive.is_some() {
+            2 * nl + 2
+        } else {
+            nl
+        };
         let accum_size = pixels * stride * 16;
         let rays_size = pixels * 4;
         let usage = wgpu::BufferUsages::STORAGE
@@ -614,7 +629,7 @@ impl GpuRenderer {
         });
         let params = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("params"),
-            size: 160,
+            size: 176,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -641,12 +656,18 @@ impl GpuRenderer {
                 resource: b.as_entire_binding(),
             }),
         });
-        let pipeline = if settings.guides {
-            self.guides_pipeline.get_or_init(|| {
-                trace_pipeline(&self.device, &self.pipeline_layout, &self.module, true)
-            })
-        } else {
-            &self.pipeline
+        let (guides, adaptive) = (settings.guides, settings.adaptive.is_some());
+        let pipeline = match guides as usize + 2 * adaptive as usize {
+            0 => &self.pipeline,
+            v => self.variants[v - 1].get_or_init(|| {
+                trace_pipeline(
+                    &self.device,
+                    &self.pipeline_layout,
+                    &self.module,
+                    guides,
+                    adaptive,
+                )
+            }),
         };
         // Fresh buffers are zeroed by wgpu: the sums start at 0.
         let per_dispatch = (PATHS_PER_DISPATCH / pixels)
@@ -733,12 +754,6 @@ impl Renderer for GpuRenderer {
         settings: &RenderSettings,
         rect: PixelRect,
     ) -> Result<WindowOutput> {
-        if settings.adaptive.is_some() {
-            return Err(gpu_err(format!(
-                "adaptive sampling (a noise threshold) is not implemented on the GPU: render \
-                 every pixel at spp (leave render.noise_threshold unset), or {FALL_BACK}"
-            )));
-        }
         if lights.len() > MAX_LIGHTS {
             return Err(gpu_err(format!(
                 "{} lightings in one render, the GPU kernel shares paths between at most \
@@ -766,7 +781,13 @@ impl Renderer for GpuRenderer {
         let mut guides = settings
             .guides
             .then(|| Guides::new(rect.width, rect.height, nl));
-        let stride = if settings.guides { 2 * nl + 2 } else { nl };
+        let adaptive = settings.adaptive.is_some();
+        let stride = if settings.guides || adaptive {
+            2 * nl + 2
+        } else {
+            nl
+        };
+        let mut samples_per_pixel = vec![settings.spp; w * h];
         let mut total_rays = 0u64;
         let tiles_x = rect.width.div_ceil(TILE);
         let tiles_y = rect.height.div_ceil(TILE);
@@ -781,7 +802,6 @@ impl Renderer for GpuRenderer {
                 };
                 let (sums, counts) =
                     self.render_tile(camera, lights, settings, tile, &light_buf, &env_buf)?;
-                let n = settings.spp as f32;
                 let entry = |lp: usize, e: usize| {
                     let s = &sums[(lp * stride + e) * 4..(lp * stride + e + 1) * 4];
                     (glam::Vec3::new(s[0], s[1], s[2]), s[3])
@@ -792,6 +812,14 @@ impl Renderer for GpuRenderer {
                         let gx = (tile.x0 - rect.x0) as usize + px;
                         let gy = (tile.y0 - rect.y0) as usize + py;
                         let gp = gy * w + gx;
+                        // Under adaptive sampling the kernel counts each pixel's samples.
+                        let taken = if adaptive {
+                            entry(lp, 2 * nl).1 as u32
+                        } else {
+                            settings.spp
+                        };
+                        samples_per_pixel[gp] = taken;
+                        let n = taken as f32;
                         for (k, film) in films.iter_mut().enumerate() {
                             film.pixels[gp] = entry(lp, k).0 / n;
                         }
@@ -801,7 +829,7 @@ impl Renderer for GpuRenderer {
                             for k in 0..nl {
                                 let (m2, lit) = entry(lp, nl + k);
                                 let tried = entry(lp, k).1;
-                                g.variance[k][gp] = if settings.spp > 1 {
+                                g.variance[k][gp] = if taken > 1 {
                                     (m2 / ((n - 1.0) * n)).max(glam::Vec3::ZERO)
                                 } else {
                                     glam::Vec3::ZERO
@@ -825,10 +853,10 @@ impl Renderer for GpuRenderer {
                 }
             }
         }
-        let samples = (w * h) as u64 * settings.spp as u64;
+        let samples = samples_per_pixel.iter().map(|&n| n as u64).sum();
         Ok(WindowOutput {
             films,
-            samples_per_pixel: vec![settings.spp; w * h],
+            samples_per_pixel,
             rays: total_rays,
             samples,
             guides,

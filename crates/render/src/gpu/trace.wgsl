@@ -55,7 +55,7 @@ struct Light {
     row_integral_offset: u32,
     marginal_cdf_offset: u32,
     env_integral: f32,
-    _pad: u32,
+    exposure: f32, // tonemap::exposure of the lighting: the adaptive stop's units
 }
 
 struct Params {
@@ -90,11 +90,19 @@ struct Params {
     hf_zmin: f32,
     hf_zmax: f32,
     spp: u32, // samples per pixel of the whole render: the sampler's point count
+    min_spp: u32, // adaptive sampling: samples per batch, after each of which a pixel may stop
+    threshold: f32, // adaptive sampling: the relative standard error a pixel stops below
+    _pad0: u32,
+    _pad1: u32,
 }
 
 // Also gather the denoiser's guides (see `accum`). A pipeline constant, so the plain pipeline
 // keeps none of their per-pixel state in registers.
 override GUIDES: bool = false;
+// Adaptive sampling (render::Adaptive): samples come in batches of `min_spp` points, and after
+// each batch a pixel stops once every lighting's relative standard error is below `threshold`.
+// It needs the squared deviations, so it uses the guides' layout of `accum`.
+override ADAPTIVE: bool = false;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> nodes: array<Node>; // TLAS first (root 0), then BLASes
@@ -105,10 +113,11 @@ override GUIDES: bool = false;
 @group(0) @binding(6) var<storage, read> heights: array<f32>;
 @group(0) @binding(7) var<storage, read> env: array<f32>;
 @group(0) @binding(8) var<storage, read> lights: array<Light>;
-// Per pixel `stride` entries (lights, or 2 lights + 2 with guides): k < lights the rgb sum of
-// lighting k, with guides its first-vertex sun samples in w; then per lighting the rgb sum of
-// squared deviations (Welford) and in w the sun samples that reached the sun; then the sums of
-// first-hit albedo and normal.
+// Per pixel `stride` entries (lights, or 2 lights + 2 with guides or adaptive sampling): k <
+// lights the rgb sum of lighting k, with guides its first-vertex sun samples in w; then per
+// lighting the rgb sum of squared deviations (Welford) and in w the sun samples that reached
+// the sun; then the sums of first-hit albedo and normal, with in w the samples taken and
+// whether the pixel has stopped (adaptive sampling).
 @group(0) @binding(9) var<storage, read_write> accum: array<vec4f>;
 @group(0) @binding(10) var<storage, read_write> ray_counts: array<u32>; // per pixel
 
@@ -163,13 +172,24 @@ fn owen_scramble(v0: u32, seed: u32) -> u32 {
 
 struct Rng {
     key: u32,
-    sample: u32,
+    sample: u32, // within its batch
     dim: u32,
+    batch: u32, // points of the batch: spp, or min_spp under adaptive sampling
+    base: u32, // the batch's first point
+    salt: u32, // the batch's permutation key (0 for the first)
 }
 
+// As PixelSampler::new, and under adaptive sampling as PixelSampler::progressive: batch b takes
+// the points b * min_spp .. (b + 1) * min_spp in an order of its own, so a pixel that stops
+// after whole batches has a stratified prefix of its sequence.
 fn rng_new(pixel: u32, sample: u32) -> Rng {
     let k = hash(params.seed_lo ^ hash(params.seed_hi ^ hash(pixel ^ 0x9e3779b9u)));
-    return Rng(k, sample, 0u);
+    if ADAPTIVE {
+        let batch = max(params.min_spp, 1u);
+        let b = sample / batch;
+        return Rng(k, sample % batch, 0u, batch, b * batch, select(hash(b ^ 0x6a09e667u), 0u, b == 0u));
+    }
+    return Rng(k, sample, 0u, max(params.spp, 1u), 0u, 0u);
 }
 
 // A pseudo-random permutation of 0..n keyed by key: sampler.rs's `permute` (Kensler 2013,
@@ -214,7 +234,7 @@ fn permute(i0: u32, n: u32, key: u32) -> u32 {
 fn rng_2d(r: ptr<function, Rng>) -> vec2f {
     let h = hash((*r).key ^ hash((*r).dim * 0x85ebca6bu + 0x68e31da4u));
     (*r).dim += 1u;
-    let idx = permute((*r).sample, max(params.spp, 1u), h);
+    let idx = (*r).base + permute((*r).sample, (*r).batch, h ^ (*r).salt);
     let fx = owen_scramble(reverseBits(idx), hash(h ^ 0x2c1b3c6du));
     let fy = owen_scramble(sobol_dim1(idx), hash(h ^ 0x297a2d39u));
     return vec2f(f32(fx >> 8u), f32(fy >> 8u)) * (1.0 / 16777216.0);
@@ -739,7 +759,8 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
     let local_pixel = gid.y * params.tile_w + gid.x;
     let nl = min(params.light_count, MAX_LIGHTS);
     let guides = GUIDES;
-    let stride = select(nl, 2u * nl + 2u, guides);
+    let moments = GUIDES || ADAPTIVE;
+    let stride = select(nl, 2u * nl + 2u, moments);
     let base = local_pixel * stride;
     var acc: array<vec3f, MAX_LIGHTS>;
     // With guides: per lighting the squared deviations and the first-vertex sun samples tried
@@ -752,19 +773,30 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
     for (var k = 0u; k < nl; k++) {
         let a = accum[base + k];
         acc[k] = a.xyz;
-        if guides {
+        if moments {
             tried[k] = a.w;
             let b = accum[base + nl + k];
             m2[k] = b.xyz;
             lit[k] = b.w;
         }
     }
-    if guides {
-        albedo_sum = accum[base + 2u * nl].xyz;
-        normal_sum = accum[base + 2u * nl + 1u].xyz;
+    var taken = params.sample_begin;
+    var stopped = false;
+    if moments {
+        let a = accum[base + 2u * nl];
+        let b = accum[base + 2u * nl + 1u];
+        albedo_sum = a.xyz;
+        normal_sum = b.xyz;
+        if ADAPTIVE {
+            taken = u32(a.w);
+            stopped = b.w != 0.0;
+        }
     }
     var rays = ray_counts[local_pixel];
     for (var n = params.sample_begin; n < params.sample_end; n++) {
+        if stopped {
+            break;
+        }
         // With guides, this sample's radiance per lighting, for its squared deviation.
         var one: array<vec3f, MAX_LIGHTS>;
         var rng = rng_new(pixel, n);
@@ -809,7 +841,7 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                         le += l.sun_radiance * w_sun;
                     }
                     acc[k] += beta * le;
-                    if guides {
+                    if moments {
                         one[k] += beta * le;
                     }
                 }
@@ -893,7 +925,7 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                                 let w = power_heuristic(pdf, on_pdf(wo_l, wi_l));
                                 let c = beta * f * wi_l.z * l.sun_radiance * (w / pdf);
                                 acc[k] += c;
-                                if guides {
+                                if moments {
                                     one[k] += c;
                                 }
                             }
@@ -914,7 +946,7 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                                     let w = power_heuristic(pdf, on_pdf(wo_l, wi_l));
                                     let c = beta * f * wi_l.z * le * (w / pdf);
                                     acc[k] += c;
-                                    if guides {
+                                    if moments {
                                         one[k] += c;
                                     }
                                 }
@@ -951,7 +983,7 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
         }
         // Welford's update of the squared deviations from the running mean (n samples
         // before this one): no cancellation between large sums of squares.
-        if guides {
+        if moments {
             // `acc` already holds this sample (the sums are the plain pipeline's, so the raw
             // images keep their bytes); the mean before it is of the n samples before.
             let count = f32(n);
@@ -964,16 +996,33 @@ fn main(@builtin(global_invocation_id) gid: vec3u) {
                 m2[k] += (one[k] - old_mean) * (one[k] - new_mean);
             }
         }
+        taken = n + 1u;
+        if ADAPTIVE && taken % max(params.min_spp, 1u) == 0u {
+            // render.rs's PixelMoments::converged in f32: every lighting's estimated
+            // relative variance of the mean, on exposed values, below threshold squared.
+            let cnt = f32(taken);
+            var all = true;
+            for (var k = 0u; k < nl; k++) {
+                let e = lights[k].exposure;
+                let m = acc[k] / cnt * e;
+                let var_mean = max(m2[k] / (max(cnt - 1.0, 1.0) * cnt), vec3f(0.0)) * (e * e);
+                let rel = var_mean / (m * m + vec3f(0.01));
+                if (rel.x + rel.y + rel.z) / 3.0 >= params.threshold * params.threshold {
+                    all = false;
+                }
+            }
+            stopped = all;
+        }
     }
     for (var k = 0u; k < nl; k++) {
         accum[base + k] = vec4f(acc[k], tried[k]);
-        if guides {
+        if moments {
             accum[base + nl + k] = vec4f(m2[k], lit[k]);
         }
     }
-    if guides {
-        accum[base + 2u * nl] = vec4f(albedo_sum, 0.0);
-        accum[base + 2u * nl + 1u] = vec4f(normal_sum, 0.0);
+    if moments {
+        accum[base + 2u * nl] = vec4f(albedo_sum, f32(taken));
+        accum[base + 2u * nl + 1u] = vec4f(normal_sum, select(0.0, 1.0, stopped));
     }
     ray_counts[local_pixel] = rays;
 }
