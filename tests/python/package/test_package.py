@@ -188,6 +188,38 @@ def test_torch_targets_are_the_id_pass_through_a_dataloader_with_two_workers(dat
     assert seen == len(coco.images) == 6
 
 
+def test_denoised_copies_load_from_scene_and_torch_with_the_raw_labels(
+    datasets: Dict[str, Path], work: Path
+) -> None:
+    """A dataset generated with ``denoised=True`` gives its denoised images through
+    ``Scene.rgb(denoised=True)`` and ``BallastDetection(denoised=True)``, with the raw images'
+    labels; a dataset without them says so by name."""
+    from ballast_synth.torch import BallastDetection
+
+    dn = work / "denoised"
+    ballast_synth.generate(work / "tiny.toml", out=dn, fi=[7], denoised=True, threads=2, progress=False)
+    scene = Dataset(dn)[0]
+    for lighting in scene.lightings:
+        clean = scene.rgb(lighting, denoised=True)
+        pil = np.asarray(Image.open(scene.dir / f"rgb_{lighting}_denoised.png").convert("RGB"))
+        assert np.array_equal(clean, pil), lighting
+        assert not np.array_equal(clean, scene.rgb(lighting)), lighting
+    raw, den = BallastDetection(dn), BallastDetection(dn, denoised=True)
+    assert len(raw) == len(den) == len(scene.lightings)
+    for i in range(len(den)):
+        (img_r, t_r), (img_d, t_d) = raw[i], den[i]
+        name = den.images[i]["file_name"].replace(".png", "_denoised.png")
+        pil = np.asarray(Image.open(dn / name).convert("RGB"))
+        assert np.array_equal((img_d.permute(1, 2, 0) * 255).round().byte().numpy(), pil), name
+        assert not np.array_equal(img_r.numpy(), img_d.numpy()), name
+        assert all(np.array_equal(t_r[k], t_d[k]) for k in ("boxes", "labels", "masks")), name
+    # The dataset made without the option has no copies, and both readers say which is missing.
+    with pytest.raises(BallastError, match="denoised"):
+        Dataset(datasets["py"])[0].rgb(denoised=True)
+    with pytest.raises(BallastError, match="no denoised copy"):
+        BallastDetection(datasets["py"], denoised=True)
+
+
 def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Path], cli: Path) -> None:
     g = ballast_synth.gradation("fi23")
     assert g["name"] and abs(g["indices"]["fi_9_5"] - 23) < 1.0 and len(g["sieves"]) > 5

@@ -76,10 +76,20 @@ class Scene:
         """The lighting names, in the order of the COCO images (e.g. ``sun``, ``overcast``)."""
         return [str(im["lighting"]) for im in self.images]
 
-    def rgb(self, lighting: Optional[str] = None) -> np.ndarray:
-        """The 8-bit sRGB image under ``lighting`` (default: the first), ``(H, W, 3)`` uint8."""
+    def rgb(self, lighting: Optional[str] = None, denoised: bool = False) -> np.ndarray:
+        """The 8-bit sRGB image under ``lighting`` (default: the first), ``(H, W, 3)`` uint8;
+        with ``denoised`` its denoised copy (``rgb_<lighting>_denoised.png``, written when the
+        dataset was generated with ``outputs.denoised``)."""
         name = lighting if lighting is not None else self.lightings[0]
-        return _native.read_rgb(str(self.dir / f"rgb_{name}.png"))
+        if not denoised:
+            return _native.read_rgb(str(self.dir / f"rgb_{name}.png"))
+        path = self.dir / f"rgb_{name}_denoised.png"
+        if not path.is_file():
+            raise BallastError(
+                f"scene {self.id}: no denoised copy of the '{name}' image ({path.name}); "
+                "generate with outputs.denoised = true (--denoised, denoised=True)"
+            )
+        return _native.read_rgb(str(path))
 
     @property
     def instance(self) -> np.ndarray:

@@ -20,6 +20,7 @@ import torch
 from torch.utils.data import Dataset as _TorchDataset
 
 from . import _native
+from ._native import BallastError
 from .dataset import decode_masks, image_root
 
 Target = Dict[str, Any]
@@ -57,6 +58,10 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
     def __len__(self) -> int:
         return len(self.images)
 
+    def image_path(self, im: Dict[str, Any]) -> Path:
+        """The file of COCO image record ``im``."""
+        return self.image_dir / str(im["file_name"])
+
     def annotations(self, index: int) -> List[Dict[str, Any]]:
         """The annotations of item ``index`` that become its target (positive-size boxes)."""
         im = self.images[index]
@@ -65,7 +70,7 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
     def __getitem__(self, index: int) -> Tuple[torch.Tensor, Target]:
         im = self.images[index]
         w, h = int(im["width"]), int(im["height"])
-        rgb = _native.read_rgb(str(self.image_dir / im["file_name"]))
+        rgb = _native.read_rgb(str(self.image_path(im)))
         if rgb.shape[:2] != (h, w):
             raise ValueError(f"{im['file_name']}: image is {rgb.shape[1]}x{rgb.shape[0]}, the COCO file says {w}x{h}")
         image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
@@ -86,10 +91,36 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
 
 
 class BallastDetection(CocoDetection):
-    """A generated dataset folder's ``coco/annotations.json`` (images under ``root``)."""
+    """A generated dataset folder's ``coco/annotations.json`` (images under ``root``).
 
-    def __init__(self, root: Union[str, "os.PathLike[str]"], transform: Optional[Transform] = None) -> None:
+    With ``denoised`` the items' images are the denoised copies (``rgb_<lighting>_denoised.png``,
+    written when the dataset was generated with ``outputs.denoised``) and their targets the
+    same labels; a dataset without them raises :class:`BallastError` here, not in a worker.
+    """
+
+    def __init__(
+        self,
+        root: Union[str, "os.PathLike[str]"],
+        transform: Optional[Transform] = None,
+        denoised: bool = False,
+    ) -> None:
+        self.denoised = denoised
         super().__init__(Path(root) / "coco" / "annotations.json", Path(root), transform)
+        if denoised:
+            missing = [p for p in map(self.image_path, self.images) if not p.is_file()]
+            if missing:
+                raise BallastError(
+                    f"{root}: {len(missing)} of {len(self.images)} images have no denoised copy "
+                    f"(first: {missing[0]}); generate with outputs.denoised = true "
+                    "(--denoised, denoised=True)"
+                )
+
+    def image_path(self, im: Dict[str, Any]) -> Path:
+        """The file of COCO image record ``im``: its denoised copy with ``denoised``."""
+        path = super().image_path(im)
+        if self.denoised:
+            path = path.with_name(path.stem + "_denoised" + path.suffix)
+        return path
 
 
 def collate(batch: List[Tuple[torch.Tensor, Target]]) -> Tuple[List[torch.Tensor], List[Target]]:
