@@ -18,7 +18,6 @@ use ballast_grading::{Gradation, SIEVES};
 use ballast_mesh::TriMesh;
 use ballast_pile::{build_scene, Particle, SceneSpec};
 use ballast_render::camera::{Camera, ViewRole};
-use ballast_render::denoise::{denoise_output, DenoiseSettings};
 use ballast_render::light::LightSetup;
 use ballast_render::passes::{render_passes, Passes};
 use ballast_render::render::render_setups;
@@ -345,18 +344,15 @@ fn render_view(
             )
             .map_err(|e| e.to_string())?;
             if denoised {
-                let named = denoise_output(&mut out, &DenoiseSettings::default())
-                    .map_err(|e| format!("outputs.denoised: {e}"))?;
-                output::write_photos(
-                    &named,
-                    &out.passes.depth,
+                output::write_denoised(
+                    &mut out,
                     &view.camera,
                     dir,
                     &suffix,
                     config.outputs.rgb_exr,
                     &photos,
                 )
-                .map_err(|e| e.to_string())?;
+                .map_err(|e| format!("outputs.denoised: {e}"))?;
             }
             if !config.outputs.normal_exr {
                 let _ = std::fs::remove_file(dir.join(format!("normal{suffix}.exr")));

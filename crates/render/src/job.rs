@@ -10,7 +10,6 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::camera::{ring_views, Camera, TopView, Trajectory, ViewRole};
-use crate::denoise::{denoise_output, DenoiseSettings};
 use crate::integrator::PathSettings;
 use crate::light::{LightSetup, LightingSpec};
 use crate::photo::Photo;
@@ -217,29 +216,28 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
             ..settings.clone()
         };
         let mut out = render_setups(&prepared, cam, &lights, &s)?;
-        files.extend(crate::output::write_all(
+        let photos = vec![
+            Photo {
+                exposure_ev: job.exposure_ev,
+                ..Photo::default()
+            };
+            out.images.len()
+        ];
+        let suffix = role.suffix();
+        files.extend(crate::output::write_all_photo(
             &out,
             cam,
             &job.out,
-            &role.suffix(),
+            &suffix,
             job.linear_exr,
-            job.exposure_ev,
+            &photos,
         )?);
         if job.denoised {
-            let named = denoise_output(&mut out, &DenoiseSettings::default())?;
-            let photos = vec![
-                Photo {
-                    exposure_ev: job.exposure_ev,
-                    ..Photo::default()
-                };
-                named.len()
-            ];
-            files.extend(crate::output::write_photos(
-                &named,
-                &out.passes.depth,
+            files.extend(crate::output::write_denoised(
+                &mut out,
                 cam,
                 &job.out,
-                &role.suffix(),
+                &suffix,
                 job.linear_exr,
                 &photos,
             )?);

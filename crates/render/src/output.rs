@@ -140,6 +140,29 @@ pub fn write_all(
     write_all_photo(out, camera, dir, suffix, linear_exr, &photos)
 }
 
+/// Denoises `out`'s images ([`crate::denoise::denoise_output`], its default settings, which
+/// takes the guides from `out`) and writes the copies as `rgb_<lighting>_denoised<suffix>.png`
+/// (and `.exr` with `linear_exr`), each developed with its image's entry of `photos`.
+pub fn write_denoised(
+    out: &mut RenderOutput,
+    camera: &Camera,
+    dir: &Path,
+    suffix: &str,
+    linear_exr: bool,
+    photos: &[Photo],
+) -> Result<Vec<PathBuf>> {
+    let named = crate::denoise::denoise_output(out, &crate::denoise::DenoiseSettings::default())?;
+    write_photos(
+        &named,
+        &out.passes.depth,
+        camera,
+        dir,
+        suffix,
+        linear_exr,
+        photos,
+    )
+}
+
 /// Writes each named film as `rgb_<name><suffix>.png`, developed by [`crate::photo::develop`]
 /// with its entry of `photos` (`depth`: the view's depth pass), and as `rgb_<name><suffix>.exr`
 /// (linear) with `linear_exr`. Returns the paths written.

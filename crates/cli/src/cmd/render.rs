@@ -74,8 +74,8 @@ pub struct Args {
     /// Samples every pixel takes before adaptive sampling may stop it.
     #[arg(long, value_name = "N", default_value_t = 16)]
     pub min_spp: u32,
-    /// Also write a denoised copy of each image, rgb_<lighting>_denoised.png (CPU renderer
-    /// only); the raw images are written as always and keep their bytes.
+    /// Also write a denoised copy of each image, rgb_<lighting>_denoised.png; the raw images
+    /// are written as always and keep their bytes.
     #[arg(long)]
     pub denoised: bool,
     /// Instead of rendering, write a procedural test scene with this many rocks to SCENE.

@@ -506,6 +506,16 @@ fn open_device() -> Result<(wgpu::Device, wgpu::Queue, DeviceInfo, u32)> {
     Ok((device, queue, info, per_dispatch))
 }
 
+/// Entries of the kernel's `accum` per pixel: one per lighting, and with guides or adaptive
+/// sampling (which need the squared deviations) two per lighting and two more.
+fn accum_stride(settings: &RenderSettings, lights: usize) -> usize {
+    if settings.guides || settings.adaptive.is_some() {
+        2 * lights + 2
+    } else {
+        lights
+    }
+}
+
 /// The radiance kernel, with or without the denoiser's guides and adaptive sampling.
 fn trace_pipeline(
     device: &wgpu::Device,
@@ -605,12 +615,7 @@ impl GpuRenderer {
     ) -> Result<(Vec<f32>, Vec<u32>)> {
         let pixels = (tile.width * tile.height) as u64;
         let nl = lights.len() as u64;
-        let stride = if settings.guides || settings.adaptive.is_some() {
-            2 * nl + 2
-        } else {
-            nl
-        };
-        let accum_size = pixels * stride * 16;
+        let accum_size = pixels * accum_stride(settings, nl as usize) as u64 * 16;
         let rays_size = pixels * 4;
         let usage = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_SRC
@@ -782,11 +787,7 @@ impl Renderer for GpuRenderer {
             .guides
             .then(|| Guides::new(rect.width, rect.height, nl));
         let adaptive = settings.adaptive.is_some();
-        let stride = if settings.guides || adaptive {
-            2 * nl + 2
-        } else {
-            nl
-        };
+        let stride = accum_stride(settings, nl);
         let mut samples_per_pixel = vec![settings.spp; w * h];
         let mut total_rays = 0u64;
         let tiles_x = rect.width.div_ceil(TILE);
