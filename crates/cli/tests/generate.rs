@@ -396,6 +396,33 @@ fn denoised_copies_sit_beside_raw_images_that_keep_their_bytes() {
             .is_some());
     }
     assert_eq!(compared, 6, "two scenes of three lightings");
+    // The copies' own COCO file: the raw file's images and annotations, each image's file
+    // that of its copy; none for a dataset without copies.
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let coco = read(&out.join("coco/annotations.json"));
+    let mut dn = read(&out.join("coco/annotations_denoised.json"));
+    assert_eq!(dn["annotations"], coco["annotations"]);
+    let images = dn["images"].as_array_mut().unwrap();
+    assert_eq!(images.len(), 6);
+    for (im, raw) in images.iter_mut().zip(coco["images"].as_array().unwrap()) {
+        let name = im["file_name"].as_str().unwrap().to_owned();
+        let lighting = raw["lighting"].as_str().unwrap();
+        assert!(
+            name.ends_with(&format!("/rgb_{lighting}_denoised.png")),
+            "{name}"
+        );
+        assert!(out.join(&name).is_file(), "{name}");
+        im["file_name"] = raw["file_name"].clone();
+    }
+    assert_eq!(dn["images"], coco["images"]);
+    let manifest = read(&out.join("dataset.json"));
+    assert_eq!(manifest["coco_denoised"], "coco/annotations_denoised.json");
+    assert!(!reference.join("coco/annotations_denoised.json").exists());
+    assert!(read(&reference.join("dataset.json"))
+        .get("coco_denoised")
+        .is_none());
     // `render --denoised` of a generated scene, at the dataset's resolution and spp, writes
     // the very denoised copies generate wrote, beside the very raw images.
     let scene = out.join("scenes/s00001-fi39");
@@ -421,6 +448,14 @@ fn denoised_copies_sit_beside_raw_images_that_keep_their_bytes() {
         }
     }
     assert_eq!(same, 6, "three raw images and their denoised copies");
+    // A copy gone (say, a scene re-made without the option): finalize no longer lists the
+    // copies rather than list a missing file.
+    std::fs::remove_file(scene.join("rgb_sun_denoised.png")).unwrap();
+    ok(&generate(&cfg, &out, &["--finalize", "--denoised"]));
+    assert!(!out.join("coco/annotations_denoised.json").exists());
+    assert!(read(&out.join("dataset.json"))
+        .get("coco_denoised")
+        .is_none());
 }
 
 #[test]

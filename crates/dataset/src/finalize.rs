@@ -38,7 +38,11 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T
     serde_json::from_str(&text).map_err(|e| io_err(path, e))
 }
 
-/// Builds `coco/annotations.json` and `dataset.json` for the scenes `ids`. `manifest_extra`
+/// The COCO file of the denoised copies, relative to the dataset folder.
+pub const DENOISED_COCO: &str = "coco/annotations_denoised.json";
+
+/// Builds `coco/annotations.json` and `dataset.json` for the scenes `ids`, and
+/// `coco/annotations_denoised.json` when every image has its denoised copy. `manifest_extra`
 /// (tool version, seed, resolved config) is copied into the manifest.
 pub fn finalize(
     layout: &DatasetLayout,
@@ -97,6 +101,7 @@ pub fn finalize(
     let coco_path = coco_dir.join("annotations.json");
     let bytes = serde_json::to_vec(&coco).map_err(|e| io_err(&coco_path, e))?;
     write_atomic(&coco_path, &bytes)?;
+    let denoised = write_denoised_coco(&mut coco, layout, &coco_dir)?;
 
     let mut rows: BTreeMap<String, Table2Row> = BTreeMap::new();
     let mut points: BTreeMap<String, usize> = BTreeMap::new();
@@ -152,6 +157,9 @@ pub fn finalize(
         "coco": "coco/annotations.json",
         "render_accel": accels,
     });
+    if denoised {
+        manifest["coco_denoised"] = json!(DENOISED_COCO);
+    }
     if let (Value::Object(m), Value::Object(extra)) = (&mut manifest, manifest_extra) {
         for (k, v) in extra {
             m.insert(k, v);
@@ -162,4 +170,82 @@ pub fn finalize(
     text.push('\n');
     write_atomic(&path, text.as_bytes())?;
     Ok(table)
+}
+
+/// The denoised copy of the image `file_name` (`scenes/<id>/rgb_<lighting><suffix>.png`, as
+/// `scene::coco_entries` names it) under the name `render::output::write_denoised` gives it,
+/// `rgb_<lighting>_denoised<suffix>.png`: the suffix (`_frame<kkk>` for path frames) stays last.
+fn denoised_file_name(file_name: &str, lighting: &str) -> Option<String> {
+    let (dir, file) = file_name.rsplit_once('/').unwrap_or(("", file_name));
+    let suffix = file.strip_prefix(&format!("rgb_{lighting}"))?;
+    let suffix = suffix.strip_suffix(".png")?;
+    let file = format!("rgb_{lighting}_denoised{suffix}.png");
+    Some(if dir.is_empty() {
+        file
+    } else {
+        format!("{dir}/{file}")
+    })
+}
+
+/// Writes [`DENOISED_COCO`], the same images and annotations with each image's file name
+/// that of its denoised copy, so detection frameworks that take image paths from a COCO file
+/// (torchvision, Detectron2, MMDetection) train on the copies with no renaming of their own.
+/// It is written only when every image has its copy on disk: a dataset made partly without
+/// `outputs.denoised` gets none, and a stale one from an earlier finalize is removed.
+/// Returns whether it was written.
+fn write_denoised_coco(
+    coco: &mut Dataset,
+    layout: &DatasetLayout,
+    coco_dir: &std::path::Path,
+) -> Result<bool, DatasetError> {
+    let path = coco_dir.join(DENOISED_COCO.trim_start_matches("coco/"));
+    let names: Option<Vec<String>> = coco
+        .images
+        .iter()
+        .map(|im| {
+            let lighting = im.extra.get("lighting").and_then(Value::as_str)?;
+            denoised_file_name(&im.file_name, lighting)
+                .filter(|name| layout.root.join(name).is_file())
+        })
+        .collect();
+    let Some(mut names) = names.filter(|n| !n.is_empty()) else {
+        return match std::fs::remove_file(&path) {
+            Ok(()) => Ok(false),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+            Err(e) => Err(io_err(&path, e)),
+        };
+    };
+    // The names are swapped in and back out rather than the file cloned: the annotations'
+    // masks are most of a large dataset's COCO file.
+    let swap = |coco: &mut Dataset, names: &mut [String]| {
+        for (im, name) in coco.images.iter_mut().zip(names.iter_mut()) {
+            std::mem::swap(&mut im.file_name, name);
+        }
+    };
+    swap(coco, &mut names);
+    let bytes = serde_json::to_vec(&*coco);
+    swap(coco, &mut names);
+    let bytes = bytes.map_err(|e| io_err(&path, e))?;
+    write_atomic(&path, &bytes)?;
+    Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::denoised_file_name;
+
+    #[test]
+    fn denoised_names_keep_the_frame_suffix_last_as_the_renderer_writes_them() {
+        assert_eq!(
+            denoised_file_name("scenes/s00000-fi7/rgb_sun.png", "sun").as_deref(),
+            Some("scenes/s00000-fi7/rgb_sun_denoised.png")
+        );
+        assert_eq!(
+            denoised_file_name("scenes/s00000-fi7/rgb_sun_2_frame003.png", "sun_2").as_deref(),
+            Some("scenes/s00000-fi7/rgb_sun_2_denoised_frame003.png")
+        );
+        // A file that is not the lighting's image has no copy to name.
+        assert_eq!(denoised_file_name("scenes/s/rgb_sun.png", "shade"), None);
+        assert_eq!(denoised_file_name("scenes/s/rgb_sun.jpg", "sun"), None);
+    }
 }

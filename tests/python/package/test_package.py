@@ -208,7 +208,8 @@ def test_denoised_copies_load_from_scene_and_torch_with_the_raw_labels(
     assert len(raw) == len(den) == len(scene.lightings)
     for i in range(len(den)):
         (img_r, t_r), (img_d, t_d) = raw[i], den[i]
-        name = den.images[i]["file_name"].replace(".png", "_denoised.png")
+        name = den.images[i]["file_name"]
+        assert name == raw.images[i]["file_name"].replace(".png", "_denoised.png"), name
         pil = np.asarray(Image.open(dn / name).convert("RGB"))
         assert np.array_equal((img_d.permute(1, 2, 0) * 255).round().byte().numpy(), pil), name
         assert not np.array_equal(img_r.numpy(), img_d.numpy()), name

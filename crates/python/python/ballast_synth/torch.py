@@ -93,9 +93,10 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
 class BallastDetection(CocoDetection):
     """A generated dataset folder's ``coco/annotations.json`` (images under ``root``).
 
-    With ``denoised`` the items' images are the denoised copies (``rgb_<lighting>_denoised.png``,
-    written when the dataset was generated with ``outputs.denoised``) and their targets the
-    same labels; a dataset without them raises :class:`BallastError` here, not in a worker.
+    With ``denoised`` it reads ``coco/annotations_denoised.json`` instead: the same labels, each
+    image the denoised copy of its raw one (``rgb_<lighting>_denoised.png``). Finalize writes that
+    file when every image has its copy (``outputs.denoised``); a dataset without it raises
+    :class:`BallastError` here, not in a worker.
     """
 
     def __init__(
@@ -105,22 +106,13 @@ class BallastDetection(CocoDetection):
         denoised: bool = False,
     ) -> None:
         self.denoised = denoised
-        super().__init__(Path(root) / "coco" / "annotations.json", Path(root), transform)
-        if denoised:
-            missing = [p for p in map(self.image_path, self.images) if not p.is_file()]
-            if missing:
-                raise BallastError(
-                    f"{root}: {len(missing)} of {len(self.images)} images have no denoised copy "
-                    f"(first: {missing[0]}); generate with outputs.denoised = true "
-                    "(--denoised, denoised=True)"
-                )
-
-    def image_path(self, im: Dict[str, Any]) -> Path:
-        """The file of COCO image record ``im``: its denoised copy with ``denoised``."""
-        path = super().image_path(im)
-        if self.denoised:
-            path = path.with_name(path.stem + "_denoised" + path.suffix)
-        return path
+        coco_file = Path(root) / "coco" / ("annotations_denoised.json" if denoised else "annotations.json")
+        if denoised and not coco_file.is_file():
+            raise BallastError(
+                f"{root}: no denoised copy of every image ({coco_file} is missing; finalize writes it "
+                "when every image has one): generate with outputs.denoised = true (--denoised, denoised=True)"
+            )
+        super().__init__(coco_file, Path(root), transform)
 
 
 def collate(batch: List[Tuple[torch.Tensor, Target]]) -> Tuple[List[torch.Tensor], List[Target]]:
