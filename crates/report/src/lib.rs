@@ -30,6 +30,8 @@
 //!   numbers gets a histogram over all scenes (e.g. `size_mm`, `fer`, `sphericity`).
 //! - `scenes/<id>/rgb_*.png` — optional; the first in name order is the thumbnail, and their
 //!   count is the scene's image count when neither COCO file nor `summary.images` exists.
+//!   Denoised copies (`rgb_<lighting>_denoised[_frame<kkk>].png`, `outputs.denoised`) are not
+//!   images of their own: the thumbnail's copy, if present, is shown beside it at full scale.
 //! - `scenes/<id>/instance.png` — optional; 16-bit (or 8-bit) visible particle id per pixel,
 //!   0 = none, same size as the RGB: instance outlines are drawn over the thumbnail.
 //! - `coco/annotations.json` — optional COCO file whose images carry `scene` (the scene id,
@@ -109,6 +111,8 @@ pub struct SceneInfo {
     pub morphology: BTreeMap<String, Vec<f64>>,
     /// The thumbnail source, if any.
     pub rgb: Option<PathBuf>,
+    /// The thumbnail source's denoised copy, if the scene has one.
+    pub rgb_denoised: Option<PathBuf>,
     /// The instance-id map, if any.
     pub instance: Option<PathBuf>,
 }
@@ -297,7 +301,7 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
                     .file_name()
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default();
-                n.starts_with("rgb_") && n.ends_with(".png")
+                n.starts_with("rgb_") && n.ends_with(".png") && denoised_name(&n).is_none()
             })
             .collect();
         rgbs.sort();
@@ -369,6 +373,10 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
             instances_2d,
             psd,
             morphology,
+            rgb_denoised: rgbs.first().and_then(|p| {
+                let raw = p.file_name()?.to_string_lossy().into_owned();
+                Some(p.with_file_name(denoised_name_of(&raw)?)).filter(|d| d.is_file())
+            }),
             rgb: rgbs.first().cloned(),
             instance: inst.exists().then_some(inst),
         });
@@ -426,6 +434,39 @@ pub struct ReportFiles {
 }
 
 const THUMB_W: u32 = 360;
+/// Side of the full-scale crops of raw and denoised images: downscaled thumbnails average
+/// the noise away, so the comparison is made at the renderer's own pixels.
+const CROP: u32 = 192;
+/// Scenes whose raw and denoised crops are shown (the first in scene order): enough to judge
+/// the filter, few enough to keep a large dataset's page small.
+const MAX_CROPS: usize = 6;
+
+/// An image stem (`<lighting>[_denoised][_frame<kkk>]`, without `rgb_` and `.png`) split
+/// before its path-frame suffix, which the renderer always writes last.
+fn split_frame(stem: &str) -> (&str, &str) {
+    match stem.rfind("_frame") {
+        Some(i) if stem.len() > i + 6 && stem[i + 6..].bytes().all(|c| c.is_ascii_digit()) => {
+            stem.split_at(i)
+        }
+        _ => (stem, ""),
+    }
+}
+
+/// The raw image's name if `name` is a denoised copy's (`rgb_<l>_denoised.png` or
+/// `rgb_<l>_denoised_frame<kkk>.png`, as `ballast_render::output::write_denoised` writes them).
+fn denoised_name(name: &str) -> Option<String> {
+    let (base, frame) = split_frame(name.strip_prefix("rgb_")?.strip_suffix(".png")?);
+    Some(format!(
+        "rgb_{}{frame}.png",
+        base.strip_suffix("_denoised")?
+    ))
+}
+
+/// The name of raw image `name`'s denoised copy (the inverse of [`denoised_name`]).
+fn denoised_name_of(name: &str) -> Option<String> {
+    let (base, frame) = split_frame(name.strip_prefix("rgb_")?.strip_suffix(".png")?);
+    Some(format!("rgb_{base}_denoised{frame}.png"))
+}
 
 /// Writes the report of the dataset in `root` to `out` (HTML) and its figures to
 /// `<out stem>_files/`.
@@ -617,6 +658,42 @@ figcaption{{font-size:.85em;color:#555}}</style></head><body>\n<h1>Dataset repor
         }
         html.push_str("</div>\n");
     }
+
+    // Raw and denoised side by side, at the renderer's pixels.
+    let pairs: Vec<&SceneInfo> = ds
+        .scenes
+        .iter()
+        .filter(|s| s.rgb.is_some() && s.rgb_denoised.is_some())
+        .take(MAX_CROPS)
+        .collect();
+    if !pairs.is_empty() {
+        let _ = writeln!(
+            html,
+            "<h2>Denoised copies</h2>\n<p>The raw render (left) and its denoised copy (right), \
+             {CROP} x {CROP} px at the image centre, one image pixel per screen pixel; the raw \
+             render is the dataset's product (the first {MAX_CROPS} scenes that have copies).</p>\n<div class=\"grid\">"
+        );
+        for (ci, s) in pairs.iter().enumerate() {
+            let (raw, dn) = (s.rgb.as_ref(), s.rgb_denoised.as_ref());
+            let (raw, dn) = (raw.expect("filtered"), dn.expect("filtered"));
+            let name = format!("denoised_{ci}.png");
+            let p = fig_dir.join(&name);
+            side_by_side(raw, dn, &p)?;
+            let rel = format!("{fig_dir_name}/{name}");
+            let file = raw
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let cap = format!("{} &middot; {}", esc(&s.id), esc(&file));
+            let _ = writeln!(
+                html,
+                "<figure>{}<figcaption>{cap}: raw | denoised</figcaption></figure>",
+                img_tag(&p, &rel, &format!("{} raw and denoised", s.id))?
+            );
+            figures.push(p);
+        }
+        html.push_str("</div>\n");
+    }
     html.push_str("</body></html>\n");
     std::fs::write(out, html).map_err(io(out))?;
     Ok(ReportFiles {
@@ -675,6 +752,39 @@ fn thumbnail(rgb: &Path, instance: Option<&Path>, out: &Path) -> Result<(), Repo
     small.save(out).map_err(|e| invalid(out, e.to_string()))
 }
 
+/// The centre [`CROP`] x [`CROP`] pixels (or the whole image, if smaller) of `raw` and of
+/// `denoised`, side by side with a white gap, unscaled.
+fn side_by_side(raw: &Path, denoised: &Path, out: &Path) -> Result<(), ReportError> {
+    let open = |p: &Path| {
+        image::open(p)
+            .map(|i| i.to_rgb8())
+            .map_err(|e| invalid(p, e.to_string()))
+    };
+    let (a, b) = (open(raw)?, open(denoised)?);
+    if a.dimensions() != b.dimensions() {
+        return Err(invalid(
+            denoised,
+            format!(
+                "{}x{} but the raw image is {}x{}",
+                b.width(),
+                b.height(),
+                a.width(),
+                a.height()
+            ),
+        ));
+    }
+    let (w, h) = a.dimensions();
+    let (cw, ch) = (CROP.min(w), CROP.min(h));
+    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
+    const GAP: u32 = 6;
+    let mut pair = image::RgbImage::from_pixel(2 * cw + GAP, ch, image::Rgb([255, 255, 255]));
+    for (img, dx) in [(&a, 0), (&b, cw + GAP)] {
+        let crop = image::imageops::crop_imm(img, x0, y0, cw, ch).to_image();
+        image::imageops::replace(&mut pair, &crop, dx as i64, 0);
+    }
+    pair.save(out).map_err(|e| invalid(out, e.to_string()))
+}
+
 /// A fouling index with at most two decimals and no trailing zeros (7, 7.01, 23.5).
 fn fmt_fi(v: f64) -> String {
     let s = format!("{v:.2}");
@@ -718,5 +828,19 @@ mod tests {
         assert_eq!(fmt_fi(7.0), "7");
         assert_eq!(fmt_fi(7.0103), "7.01");
         assert_eq!(fmt_fi(23.5), "23.5");
+    }
+
+    #[test]
+    fn denoised_names_map_both_ways_with_the_frame_suffix_last() {
+        for (raw, dn) in [
+            ("rgb_sun.png", "rgb_sun_denoised.png"),
+            ("rgb_sun_2.png", "rgb_sun_2_denoised.png"),
+            ("rgb_shade_frame007.png", "rgb_shade_denoised_frame007.png"),
+        ] {
+            assert_eq!(denoised_name_of(raw).as_deref(), Some(dn));
+            assert_eq!(denoised_name(dn).as_deref(), Some(raw));
+            assert_eq!(denoised_name(raw), None, "{raw} is no copy");
+        }
+        assert_eq!(denoised_name_of("instance.png"), None);
     }
 }

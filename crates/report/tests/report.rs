@@ -80,3 +80,65 @@ fn malformed_psd_row_names_the_line_and_column() {
         "{e}"
     );
 }
+
+#[test]
+fn denoised_copies_are_shown_beside_their_raw_images_at_full_scale_not_counted_as_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    fixture::write_fixture(&root);
+    // Copies for s000's images (its thumbnail, rgb_overcast.png, first in name order) and a
+    // path frame's copy, which names the frame last; none for the other scenes.
+    let s0 = root.join("scenes/s000");
+    for (raw, dn) in [
+        ("rgb_overcast.png", "rgb_overcast_denoised.png"),
+        ("rgb_sun.png", "rgb_sun_denoised.png"),
+        ("rgb_sun.png", "rgb_sun_denoised_frame000.png"),
+    ] {
+        let mut img = image::open(s0.join(raw)).unwrap().to_rgb8();
+        img.pixels_mut().for_each(|p| p.0[2] = 255 - p.0[2]);
+        img.save(s0.join(dn)).unwrap();
+    }
+    // Without a COCO file or summary.images, the images are counted from the files.
+    std::fs::remove_file(root.join("coco/annotations.json")).unwrap();
+    let sp = s0.join("scene.json");
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sp).unwrap()).unwrap();
+    doc["summary"].as_object_mut().unwrap().remove("images");
+    std::fs::write(&sp, doc.to_string()).unwrap();
+    let ds = read_dataset(&root).unwrap();
+    assert_eq!(
+        ds.scenes[0].images, 2,
+        "the copies are no images of their own"
+    );
+    assert_eq!(
+        ds.scenes[0].rgb.as_deref(),
+        Some(s0.join("rgb_overcast.png").as_path())
+    );
+    assert_eq!(
+        ds.scenes[0].rgb_denoised.as_deref(),
+        Some(s0.join("rgb_overcast_denoised.png").as_path())
+    );
+    assert!(ds.scenes[1].rgb_denoised.is_none());
+
+    let out = dir.path().join("report.html");
+    let r = write_report(&root, &out).unwrap();
+    let html = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(r.figures.len(), 2 + 4 + 3 + 1);
+    assert!(html.contains("<h2>Denoised copies</h2>"));
+    assert!(html.contains("s000 &middot; rgb_overcast.png: raw | denoised"));
+    // The pair is the two images' own pixels, unscaled: the fixture's 160 x 120 images are
+    // smaller than the crop, so each side is the whole image.
+    let pair = image::open(r.figures.last().unwrap()).unwrap().to_rgb8();
+    let raw = image::open(s0.join("rgb_overcast.png")).unwrap().to_rgb8();
+    let dn = image::open(s0.join("rgb_overcast_denoised.png"))
+        .unwrap()
+        .to_rgb8();
+    let (w, h) = raw.dimensions();
+    assert_eq!(pair.height(), h);
+    let gap = pair.width() - 2 * w;
+    assert!((1..=16).contains(&gap), "gap {gap}");
+    for (x, y) in [(0, 0), (w - 1, h - 1), (w / 2, h / 3)] {
+        assert_eq!(pair.get_pixel(x, y), raw.get_pixel(x, y));
+        assert_eq!(pair.get_pixel(w + gap + x, y), dn.get_pixel(x, y));
+    }
+}
