@@ -221,6 +221,37 @@ def test_denoised_copies_load_from_scene_and_torch_with_the_raw_labels(
         BallastDetection(datasets["py"], denoised=True)
 
 
+def test_path_frames_are_images_of_their_own_with_their_masks_and_copies(work: Path) -> None:
+    """With ``[render.trajectory]`` the top view stays one image per lighting (``lightings``),
+    and each frame's images, denoised copies and masks come by ``frame=``, matching the frame's
+    own files and id pass; ``BallastDetection(denoised=True)`` finds the frames' copies too."""
+    from ballast_synth.torch import BallastDetection
+
+    cfg = work / "frames.toml"
+    cfg.write_text((work / "tiny.toml").read_text() + "\n[render.trajectory]\nframes = 2\n")
+    out = work / "frames"
+    ballast_synth.generate(cfg, out=out, fi=[7], denoised=True, threads=2, progress=False)
+    scene = Dataset(out)[0]
+    assert scene.frames == [0, 1]
+    assert scene.lightings == ["sun", "overcast", "sun_2"]
+    assert np.array_equal(scene.rgb("sun"), np.asarray(Image.open(scene.dir / "rgb_sun.png").convert("RGB")))
+    for k in scene.frames:
+        inst = np.asarray(Image.open(scene.dir / f"instance_frame{k:03}.png"))
+        for lighting in scene.lightings:
+            for denoised, name in ((False, f"rgb_{lighting}_frame{k:03}.png"), (True, f"rgb_{lighting}_denoised_frame{k:03}.png")):
+                pil = np.asarray(Image.open(scene.dir / name).convert("RGB"))
+                assert np.array_equal(scene.rgb(lighting, denoised=denoised, frame=k), pil), name
+            anns, masks = scene.annotations(lighting, frame=k), scene.masks(lighting, frame=k)
+            assert len(anns) == masks.shape[0] > 0
+            for a, m in zip(anns, masks):
+                assert np.array_equal(m, (inst == a["particle_id"]).astype(np.uint8)), (k, lighting)
+    with pytest.raises(BallastError, match="no path frame 2"):
+        scene.rgb(frame=2)
+    den = BallastDetection(out, denoised=True)
+    assert len(den) == 3 * (1 + 2)
+    assert sum("_denoised_frame" in im["file_name"] for im in den.images) == 6
+
+
 def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Path], cli: Path) -> None:
     g = ballast_synth.gradation("fi23")
     assert g["name"] and abs(g["indices"]["fi_9_5"] - 23) < 1.0 and len(g["sieves"]) > 5

@@ -68,22 +68,51 @@ class Scene:
 
     @property
     def images(self) -> List[Dict[str, Any]]:
-        """The COCO image records of this scene (one per lighting)."""
-        return [im for im in self.dataset.coco["images"] if im.get("scene") == self.id]
+        """The COCO image records of this scene's top view, one per lighting (a camera path's
+        frames are images of their own: :attr:`frames`, and ``frame=`` below)."""
+        return self._records(None)
+
+    @property
+    def frames(self) -> List[int]:
+        """The camera-path frame indices (``[render.trajectory]``), empty without a path."""
+        records = self.dataset.coco["images"]
+        return sorted({int(im["frame"]) for im in records if im.get("scene") == self.id and "frame" in im})
 
     @property
     def lightings(self) -> List[str]:
         """The lighting names, in the order of the COCO images (e.g. ``sun``, ``overcast``)."""
         return [str(im["lighting"]) for im in self.images]
 
-    def rgb(self, lighting: Optional[str] = None, denoised: bool = False) -> np.ndarray:
-        """The 8-bit sRGB image under ``lighting`` (default: the first), ``(H, W, 3)`` uint8;
-        with ``denoised`` its denoised copy (``rgb_<lighting>_denoised.png``, written when the
+    def _records(self, frame: Optional[int]) -> List[Dict[str, Any]]:
+        """The COCO image records of the top view (``frame`` None) or of path frame ``frame``."""
+        return [
+            im
+            for im in self.dataset.coco["images"]
+            if im.get("scene") == self.id and (None if "frame" not in im else int(im["frame"])) == frame
+        ]
+
+    def _image(self, lighting: Optional[str], frame: Optional[int]) -> Dict[str, Any]:
+        records = self._records(frame)
+        if not records:
+            raise BallastError(f"scene {self.id}: no path frame {frame} (has frames {self.frames})")
+        name = lighting if lighting is not None else str(records[0]["lighting"])
+        for im in records:
+            if im["lighting"] == name:
+                return im
+        raise BallastError(
+            f"scene {self.id}: no image under lighting '{name}' (has {[str(im['lighting']) for im in records]})"
+        )
+
+    def rgb(self, lighting: Optional[str] = None, denoised: bool = False, frame: Optional[int] = None) -> np.ndarray:
+        """The 8-bit sRGB image under ``lighting`` (default: the first), ``(H, W, 3)`` uint8, of
+        the top view or of path frame ``frame``; with ``denoised`` its denoised copy
+        (``rgb_<lighting>_denoised.png``, ``_frame<kkk>`` last for a frame, written when the
         dataset was generated with ``outputs.denoised``)."""
-        name = lighting if lighting is not None else self.lightings[0]
+        im = self._image(lighting, frame)
+        name, suffix = str(im["lighting"]), "" if frame is None else f"_frame{frame:03}"
         if not denoised:
-            return _native.read_rgb(str(self.dir / f"rgb_{name}.png"))
-        path = self.dir / f"rgb_{name}_denoised.png"
+            return _native.read_rgb(str(self.dataset.root / str(im["file_name"])))
+        path = self.dir / f"rgb_{name}_denoised{suffix}.png"
         if not path.is_file():
             raise BallastError(
                 f"scene {self.id}: no denoised copy of the '{name}' image ({path.name}); "
@@ -133,19 +162,16 @@ class Scene:
         cam: Dict[str, Any] = _read_json(self.dir / "heightmap_camera.json")
         return cam
 
-    def annotations(self, lighting: Optional[str] = None) -> List[Dict[str, Any]]:
-        """The COCO annotations of this scene's image under ``lighting`` (default: the first)."""
-        name = lighting if lighting is not None else self.lightings[0]
-        for im in self.images:
-            if im["lighting"] == name:
-                return self.dataset.annotations(int(im["id"]))
-        raise BallastError(f"scene {self.id}: no image under lighting '{name}' (has {self.lightings})")
+    def annotations(self, lighting: Optional[str] = None, frame: Optional[int] = None) -> List[Dict[str, Any]]:
+        """The COCO annotations of this scene's image under ``lighting`` (default: the first),
+        of the top view or of path frame ``frame``."""
+        return self.dataset.annotations(int(self._image(lighting, frame)["id"]))
 
-    def masks(self, lighting: Optional[str] = None) -> np.ndarray:
+    def masks(self, lighting: Optional[str] = None, frame: Optional[int] = None) -> np.ndarray:
         """The annotation masks of one image, decoded: ``(N, H, W)`` uint8 of 0 / 1, in the
         order of :meth:`annotations`."""
-        anns = self.annotations(lighting)
-        im = self.images[0]
+        im = self._image(lighting, frame)
+        anns = self.dataset.annotations(int(im["id"]))
         return decode_masks(anns, int(im["width"]), int(im["height"]))
 
 
