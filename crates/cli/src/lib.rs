@@ -5,7 +5,33 @@
 
 use clap::{Parser, Subcommand};
 
+/// `println!` that hands a failed write to stdout (a full disk, a closed pipe) back as an
+/// error, where `println!` panics.
+macro_rules! outln {
+    () => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock()).map_err(|e| anyhow::Error::new($crate::StdoutError(e)))
+    }};
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*)
+            .map_err(|e| anyhow::Error::new($crate::StdoutError(e)))
+    }};
+}
+
 mod cmd;
+
+/// Writing the command's output to stdout failed.
+#[derive(Debug)]
+struct StdoutError(std::io::Error);
+
+impl std::fmt::Display for StdoutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "writing to stdout: {}", self.0)
+    }
+}
+
+impl std::error::Error for StdoutError {}
 
 #[derive(Parser)]
 #[command(
@@ -66,6 +92,14 @@ where
         Command::Pile(a) => cmd::pile::run(a),
     };
     if let Err(e) = result {
+        // A reader that stopped reading (`| head`) is not an error of ours.
+        let closed = e.chain().any(|c| {
+            c.downcast_ref::<StdoutError>()
+                .is_some_and(|s| s.0.kind() == std::io::ErrorKind::BrokenPipe)
+        });
+        if closed {
+            return 0;
+        }
         // One line: the outermost context first, then each cause.
         eprintln!("error: {e:#}");
         return 1;

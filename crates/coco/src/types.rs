@@ -177,7 +177,57 @@ impl Dataset {
     pub fn image(&self, id: u64) -> Option<&Image> {
         self.images.iter().find(|i| i.id == id)
     }
+
+    /// Checks what merging, splitting and exporting rely on, so that each of them refuses
+    /// the same malformed files (read from `path`, which the error names) instead of
+    /// dropping what does not fit: unique image and category ids, image sizes of at least
+    /// one and at most [`MAX_IMAGE_PIXELS`] pixels, and annotations whose image and category
+    /// exist.
+    pub fn validate(&self, path: &Path) -> Result<(), CocoError> {
+        let bad = |msg: String| Err(CocoError::invalid(path, msg));
+        let mut images = std::collections::BTreeSet::new();
+        for (k, im) in self.images.iter().enumerate() {
+            if !images.insert(im.id) {
+                return bad(format!("images[{k}]: image id {} appears twice", im.id));
+            }
+            let pixels = im.width as u64 * im.height as u64;
+            if pixels == 0 || pixels > MAX_IMAGE_PIXELS {
+                return bad(format!(
+                    "images[{k}] (id {}): size {} x {} must be at least 1 x 1 and at most {MAX_IMAGE_PIXELS} pixels",
+                    im.id, im.width, im.height
+                ));
+            }
+        }
+        let mut categories = std::collections::BTreeSet::new();
+        for (k, c) in self.categories.iter().enumerate() {
+            if !categories.insert(c.id) {
+                return bad(format!(
+                    "categories[{k}]: category id {} appears twice",
+                    c.id
+                ));
+            }
+        }
+        for (k, a) in self.annotations.iter().enumerate() {
+            if !images.contains(&a.image_id) {
+                return bad(format!(
+                    "annotations[{k}] (id {}): unknown image_id {}",
+                    a.id, a.image_id
+                ));
+            }
+            if !categories.contains(&a.category_id) {
+                return bad(format!(
+                    "annotations[{k}] (id {}): unknown category_id {}",
+                    a.id, a.category_id
+                ));
+            }
+        }
+        Ok(())
+    }
 }
+
+/// Largest image [`Dataset::validate`] accepts, in pixels (2^30, a 32k x 32k image): a mask is
+/// decoded to a byte per pixel.
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 30;
 
 /// Reads a detection-results file: a JSON array of annotations with `score` (pycocotools'
 /// `loadRes` format), or a COCO file whose `annotations` carry scores.
@@ -187,8 +237,14 @@ pub fn load_results(path: &Path) -> Result<Vec<Annotation>, CocoError> {
     match text.trim_start().chars().next() {
         Some('[') => serde_json::from_str(&text).map_err(|e| CocoError::json(path, e)),
         Some('{') => {
-            let ds: Dataset = serde_json::from_str(&text).map_err(|e| CocoError::json(path, e))?;
-            Ok(ds.annotations)
+            // Unlike a dataset's, a results object's `annotations` is required: an object
+            // without it is not a results file, and must not score as no detections.
+            #[derive(Deserialize)]
+            struct Results {
+                annotations: Vec<Annotation>,
+            }
+            let r: Results = serde_json::from_str(&text).map_err(|e| CocoError::json(path, e))?;
+            Ok(r.annotations)
         }
         _ => Err(CocoError::invalid(
             path,

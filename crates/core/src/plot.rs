@@ -36,12 +36,12 @@ pub enum PlotError {
         msg: String,
     },
     /// Writing the file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {err}")]
     Io {
         /// The target file.
         path: String,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, not the chain, so it prints once).
+        err: std::io::Error,
     },
 }
 
@@ -112,9 +112,9 @@ trait Figure {
 /// Draws `fig` onto a PNG or SVG backend chosen by `path`'s extension and writes the file.
 fn save<F: Figure>(path: &Path, fig: &F) -> Result<(), PlotError> {
     register_font();
-    let io = |source| PlotError::Io {
+    let io = |err| PlotError::Io {
         path: path.display().to_string(),
-        source,
+        err,
     };
     match kind_of(path)? {
         Kind::Png => {

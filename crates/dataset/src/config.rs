@@ -77,6 +77,8 @@ pub const MAX_LIBRARY_SHAPES: usize = 100_000;
 pub const MAX_PILE_PARTICLES: usize = 1_000_000;
 /// Most lightings (images per view) of one scene.
 pub const MAX_LIGHTINGS: usize = 99;
+/// Deepest dense pile, in median coarse sizes (the paper's piles are about 2 deep).
+pub use ballast_pile::scene::MAX_DEPTH_LAYERS;
 
 /// Why a config could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -445,8 +447,15 @@ impl Config {
                 &format!("at most {MAX_PILE_PARTICLES} particles in one pile"),
             ));
         }
-        if !(p.depth_layers.is_finite() && p.depth_layers > 0.0) {
-            return Err(bad("pile.depth_layers", p.depth_layers, "must be positive"));
+        if !(p.depth_layers.is_finite()
+            && p.depth_layers > 0.0
+            && p.depth_layers <= MAX_DEPTH_LAYERS)
+        {
+            return Err(bad(
+                "pile.depth_layers",
+                p.depth_layers,
+                &format!("must be more than 0 and at most {MAX_DEPTH_LAYERS}"),
+            ));
         }
         if !(p.density_kg_m3.is_finite() && p.density_kg_m3 > 0.0) {
             return Err(bad(
@@ -541,6 +550,21 @@ impl Config {
             })?;
         }
         let a = &self.annotate;
+        if a.oblique_views > ballast_render::job::MAX_RING_VIEWS {
+            return Err(bad(
+                "annotate.oblique_views",
+                a.oblique_views,
+                &format!("at most {}", ballast_render::job::MAX_RING_VIEWS),
+            ));
+        }
+        for (key, px) in [
+            ("annotate.oblique_resolution", a.oblique_resolution),
+            ("annotate.heightmap_resolution", a.heightmap_resolution),
+        ] {
+            if !(8..=16384).contains(&px) {
+                return Err(bad(key, px, "must be 8..16384 pixels"));
+            }
+        }
         if !(0.0..=1.0).contains(&a.min_visible_fraction) {
             return Err(bad(
                 "annotate.min_visible_fraction",

@@ -202,15 +202,39 @@ fn pin_config(layout: &DatasetLayout, c: &Config) -> Result<(), GenerateError> {
     let text = c.to_toml();
     match std::fs::read_to_string(&path) {
         Ok(old) if old == text => Ok(()),
-        Ok(_) => Err(GenerateError::Other(format!(
-            "{}: this dataset was made with another config; use a new --out folder or the same settings",
-            path.display()
+        Ok(old) => Err(GenerateError::Other(format!(
+            "{}: this dataset was made with another config ({}); use a new --out folder or the same settings",
+            path.display(),
+            first_difference(&old, &text)
         ))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             write_atomic(&path, text.as_bytes())?;
             Ok(())
         }
         Err(e) => Err(GenerateError::Other(format!("{}: {e}", path.display()))),
+    }
+}
+
+/// Where the config on disk (`old`) and the one asked for (`new`), both as
+/// [`Config::to_toml`] writes them, first differ: the key's line in each, under its section.
+fn first_difference(old: &str, new: &str) -> String {
+    if toml::from_str::<Config>(old).is_err() {
+        return "the file there is not a config this tool wrote".into();
+    }
+    let (mut section, mut a, mut b) = (String::new(), old.lines(), new.lines());
+    loop {
+        match (a.next(), b.next()) {
+            (Some(x), Some(y)) if x == y => {
+                if x.starts_with('[') {
+                    section = format!("{x} ");
+                }
+            }
+            (None, None) => return "they differ in layout only".into(),
+            (x, y) => {
+                let show = |l: Option<&str>| l.map_or("nothing".to_string(), |l| format!("`{l}`"));
+                return format!("{section}there: {}, asked: {}", show(x), show(y));
+            }
+        }
     }
 }
 

@@ -87,6 +87,17 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
             json.display()
         )
     })?;
+    if recipe
+        .appearance
+        .fines_images
+        .as_ref()
+        .is_some_and(|f| f.is_empty())
+    {
+        return Err(format!(
+            "{}: recipe.appearance.fines_images is an empty list (leave it out for procedural fines)",
+            json.display()
+        ));
+    }
     let root = dir
         .parent()
         .and_then(Path::parent)

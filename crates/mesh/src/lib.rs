@@ -37,12 +37,12 @@ pub struct TriMesh {
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {err}")]
     Io {
         /// The file.
         path: String,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, not the chain, so it prints once).
+        err: std::io::Error,
     },
     /// The extension is not one of `.obj`, `.ply`, `.stl`.
     #[error("{path}: unknown mesh format (expected .obj, .ply or .stl)")]
@@ -101,9 +101,9 @@ impl Format {
 }
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> MeshError + '_ {
-    move |source| MeshError::Io {
+    move |err| MeshError::Io {
         path: path.display().to_string(),
-        source,
+        err,
     }
 }
 

@@ -25,6 +25,24 @@ fn scalar(p: &Property) -> Option<f64> {
     })
 }
 
+/// ply-rs's parse errors span several lines, the last a `Debug` dump of its grammar's
+/// expected tokens; the user gets one line: the line number, what was found, and the reason.
+fn one_line(msg: &str) -> String {
+    let parts: Vec<String> = msg
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("Error: ParseError"))
+        .map(|l| {
+            let l = l.strip_prefix("Error: ").unwrap_or(l);
+            match l.char_indices().nth(100) {
+                Some((i, _)) => format!("{}...", &l[..i]),
+                None => l.to_string(),
+            }
+        })
+        .collect();
+    parts.join(" ")
+}
+
 /// Parses a PLY file with `vertex` (x, y, z) and `face` (`vertex_indices` or `vertex_index`)
 /// elements.
 pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
@@ -32,7 +50,7 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
     let parser = ply_rs_bw::parser::Parser::<DefaultElement>::new();
     let ply = parser
         .read_ply(&mut Cursor::new(bytes))
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| one_line(&e.to_string()))?;
     let verts = ply.payload.get("vertex").ok_or("no 'vertex' element")?;
     let mut mesh = TriMesh::default();
     for (i, v) in verts.iter().enumerate() {

@@ -51,6 +51,11 @@ pub(crate) fn place_spheres(
     key: SeedKey,
     stage: &'static str,
 ) -> Result<Vec<[f64; 3]>, PileError> {
+    // A gradation with nothing between the fines and the coarse part (e.g. arema24, no
+    // fines at all) has no small particles to release.
+    if radii.is_empty() {
+        return Ok(Vec::new());
+    }
     let full = |reason: String| PileError::ContainerFull {
         width: container.width,
         depth: container.depth,

@@ -14,6 +14,10 @@ use ballast_grading::{
 use ballast_shapes::Library;
 use serde::{Deserialize, Serialize};
 
+/// Deepest dense pile, in median coarse sizes (the paper's piles are about 2 deep): deeper
+/// asks for tens of thousands of stones that no container holds.
+pub const MAX_DEPTH_LAYERS: f64 = 20.0;
+
 /// Everything that decides a scene's pile (with the library), so re-running it gives the
 /// same bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -181,11 +185,14 @@ pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> 
             }
         }
         Layout::Dense => {
-            if !(spec.depth_layers.is_finite() && spec.depth_layers > 0.0) {
+            if !(spec.depth_layers.is_finite()
+                && spec.depth_layers > 0.0
+                && spec.depth_layers <= MAX_DEPTH_LAYERS)
+            {
                 return Err(PileError::InvalidConfig {
                     field: "depth_layers",
                     value: format!("{}", spec.depth_layers),
-                    reason: "must be a finite number > 0",
+                    reason: "must be more than 0 and at most 20",
                 });
             }
             if !(spec.coarse_porosity.is_finite() && (0.0..1.0).contains(&spec.coarse_porosity)) {

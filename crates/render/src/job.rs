@@ -33,6 +33,9 @@ pub enum Views {
     },
 }
 
+/// Most oblique views of a ring: one a degree, far more than a fused point cloud needs.
+pub const MAX_RING_VIEWS: u32 = 360;
+
 impl Views {
     /// Parses `topdown`, `ortho` or `ring:N`.
     pub fn parse(s: &str) -> Result<Self> {
@@ -40,9 +43,9 @@ impl Views {
             "topdown" => Ok(Views::Top(TopView::pinhole())),
             "ortho" | "orthographic" => Ok(Views::Top(TopView::orthographic())),
             _ => match s.strip_prefix("ring:").and_then(|n| n.parse::<u32>().ok()) {
-                Some(n) if n >= 1 => Ok(Views::Ring(n)),
+                Some(n) if (1..=MAX_RING_VIEWS).contains(&n) => Ok(Views::Ring(n)),
                 _ => Err(RenderError::InvalidSetting(format!(
-                    "camera '{s}': expected topdown, ortho or ring:N (N >= 1)"
+                    "camera '{s}': expected topdown, ortho or ring:N (1 <= N <= {MAX_RING_VIEWS})"
                 ))),
             },
         }

@@ -147,13 +147,26 @@ fn default_materials() -> Vec<Material> {
     vec![Material::default()]
 }
 
+/// Largest coordinate, size or scale a scene may hold, in metres: a pile is a metre or two
+/// across, and products of such values stay far inside f32 (the BVH builders take the
+/// scene's bounds, and overflow to infinity there panics them).
+pub const MAX_COORDINATE_M: f32 = 1.0e4;
+
+/// Finite and no larger than [`MAX_COORDINATE_M`] in magnitude.
+fn in_range(v: f32) -> bool {
+    v.is_finite() && v.abs() <= MAX_COORDINATE_M
+}
+
 impl RenderScene {
     /// Checks every index and number; the error names the field and value.
     pub fn validate(&self) -> Result<()> {
         let bad = |s: String| Err(RenderError::InvalidScene(s));
         let c = &self.container;
-        if !(c.size[0] > 0.0 && c.size[1] > 0.0 && c.size.iter().all(|v| v.is_finite())) {
-            return bad(format!("container.size {:?} must be positive", c.size));
+        if !(c.size[0] > 0.0 && c.size[1] > 0.0 && c.size.iter().all(|&v| in_range(v))) {
+            return bad(format!(
+                "container.size {:?} must be positive and at most {MAX_COORDINATE_M} m",
+                c.size
+            ));
         }
         if self.materials.is_empty() {
             return bad("materials is empty".into());
@@ -169,9 +182,12 @@ impl RenderScene {
             if let Some(v) = shape
                 .vertices
                 .iter()
-                .position(|v| !v.iter().all(|x| x.is_finite()))
+                .position(|v| !v.iter().all(|&x| in_range(x)))
             {
-                return bad(format!("shapes[{s}].vertices[{v}] is not finite"));
+                return bad(format!(
+                    "shapes[{s}].vertices[{v}] = {:?} is not finite or beyond {MAX_COORDINATE_M} m",
+                    shape.vertices[v]
+                ));
             }
             let n = shape.vertices.len() as u32;
             if let Some(t) = shape
@@ -205,14 +221,17 @@ impl RenderScene {
                     "{what}[{k}].transform.rotation {q:?} is not a unit quaternion"
                 ));
             }
-            if !(tf.scale > 0.0 && tf.scale.is_finite()) {
+            if !(tf.scale > 0.0 && in_range(tf.scale)) {
                 return bad(format!(
-                    "{what}[{k}].transform.scale = {} must be > 0",
+                    "{what}[{k}].transform.scale = {} must be > 0 and at most {MAX_COORDINATE_M}",
                     tf.scale
                 ));
             }
-            if !tf.translation.iter().all(|x| x.is_finite()) {
-                return bad(format!("{what}[{k}].transform.translation is not finite"));
+            if !tf.translation.iter().all(|&x| in_range(x)) {
+                return bad(format!(
+                    "{what}[{k}].transform.translation {:?} is not finite or beyond {MAX_COORDINATE_M} m",
+                    tf.translation
+                ));
             }
             Ok(())
         };
@@ -242,11 +261,23 @@ impl RenderScene {
                     h.nx as usize * h.ny as usize
                 ));
             }
-            if !(h.cell > 0.0 && h.cell.is_finite()) {
-                return bad(format!("fines.cell = {} must be > 0", h.cell));
+            if !(h.cell > 0.0 && in_range(h.cell)) {
+                return bad(format!(
+                    "fines.cell = {} must be > 0 and at most {MAX_COORDINATE_M} m",
+                    h.cell
+                ));
             }
-            if let Some(k) = h.heights.iter().position(|v| !v.is_finite()) {
-                return bad(format!("fines.heights[{k}] is not finite"));
+            if !h.origin.iter().all(|&x| in_range(x)) {
+                return bad(format!(
+                    "fines.origin {:?} is not finite or beyond {MAX_COORDINATE_M} m",
+                    h.origin
+                ));
+            }
+            if let Some(k) = h.heights.iter().position(|&v| !in_range(v)) {
+                return bad(format!(
+                    "fines.heights[{k}] = {} is not finite or beyond {MAX_COORDINATE_M} m",
+                    h.heights[k]
+                ));
             }
             if h.material >= nm {
                 return bad(format!(

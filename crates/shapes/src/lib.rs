@@ -65,12 +65,12 @@ pub enum ShapeError {
         msg: String,
     },
     /// Reading or writing a library file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {err}")]
     Io {
         /// The file.
         path: String,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, not the chain, so it prints once).
+        err: std::io::Error,
     },
 }
 

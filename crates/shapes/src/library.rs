@@ -169,9 +169,9 @@ impl Library {
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ShapeError + '_ {
-    move |source| ShapeError::Io {
+    move |err| ShapeError::Io {
         path: path.display().to_string(),
-        source,
+        err,
     }
 }
 

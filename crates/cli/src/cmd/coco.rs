@@ -147,7 +147,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Action::Merge { inputs, out } => {
             let mut loaded = Vec::new();
             for p in &inputs {
-                loaded.push((Dataset::load(p).context("reading merge input")?, dir_of(p)));
+                loaded.push((load_checked(p).context("reading merge input")?, dir_of(p)));
             }
             let refs: Vec<(Dataset, &Path)> = loaded
                 .iter()
@@ -171,7 +171,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed,
             out,
         } => {
-            let ds = Dataset::load(&input).context("reading split input")?;
+            let ds = load_checked(&input).context("reading split input")?;
             let parts = split(
                 &ds,
                 &dir_of(&input),
@@ -192,7 +192,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         Action::ToYolo { input, out } => {
-            let ds = Dataset::load(&input).context("reading to-yolo input")?;
+            let ds = load_checked(&input).context("reading to-yolo input")?;
             let s = ballast_coco::yolo::to_yolo(&ds, &dir_of(&input), &out)
                 .context("writing YOLO labels")?;
             eprintln!(
@@ -214,29 +214,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let ds = Dataset::load(&input).context("reading stats input")?;
             let s = ballast_coco::stats::stats(&ds);
             if json {
-                println!("{}", serde_json::to_string_pretty(&s)?);
+                outln!("{}", serde_json::to_string_pretty(&s)?)?;
                 return Ok(());
             }
-            println!("images        {}", s.images);
-            println!("annotations   {} ({} crowd)", s.annotations, s.crowd);
-            println!("empty images  {}", s.empty_images);
+            outln!("images        {}", s.images)?;
+            outln!("annotations   {} ({} crowd)", s.annotations, s.crowd)?;
+            outln!("empty images  {}", s.empty_images)?;
             let [mn, mean, mx] = s.instances_per_image;
-            println!("per image     min {mn} / mean {mean:.1} / max {mx}");
+            outln!("per image     min {mn} / mean {mean:.1} / max {mx}")?;
             for (k, v) in &s.per_category {
-                println!("category      {k}: {v}");
+                outln!("category      {k}: {v}")?;
             }
             for (k, v) in &s.size_classes {
-                println!("size {k:<8} {v}");
+                outln!("size {k:<8} {v}")?;
             }
-            println!("area histogram (pixels):");
+            outln!("area histogram (pixels):")?;
             for (k, v) in &s.area_log2_histogram {
-                println!("  [{:>8}, {:>8})  {v}", 1u64 << k, 1u64 << (k + 1));
+                outln!("  [{:>8}, {:>8})  {v}", 1u64 << k, 1u64 << (k + 1))?;
             }
-            println!("longer box side histogram (pixels):");
+            outln!("longer box side histogram (pixels):")?;
             for (k, v) in &s.bbox_side_histogram {
-                println!("  [{:>5}, {:>5})  {v}", k * 8, k * 8 + 8);
+                outln!("  [{:>5}, {:>5})  {v}", k * 8, k * 8 + 8)?;
             }
         }
     }
     Ok(())
+}
+
+/// A COCO file read and checked ([`Dataset::validate`]), so that merge, split and to-yolo
+/// refuse the same faults and name the file that has them.
+fn load_checked(path: &Path) -> anyhow::Result<Dataset> {
+    let ds = Dataset::load(path)?;
+    ds.validate(path)?;
+    Ok(ds)
 }

@@ -114,7 +114,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "mAP_max": map_max, "mAP_max_dt": map_file,
             "F1_max": f1_max, "F1_max_dt": f1_file,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?)?;
         return Ok(());
     }
     let md = params.max_dets;
@@ -133,21 +133,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ("Average Recall     (AR)", "0.50:0.95", "large", md[2]),
     ];
     for (name, s) in &results {
-        println!("{name}");
+        outln!("{name}")?;
         for (i, (t, iou, area, m)) in rows.iter().enumerate() {
-            println!(
+            outln!(
                 " {t} @[ IoU={iou:<9} | area={area:>6} | maxDets={m:>4} ] = {:.3}",
                 s.stats[i]
-            );
+            )?;
         }
-        println!(
+        outln!(
             " F1 = 2 mAP mAR / (mAP + mAR) with mAP = AP above, mAR = AR@{} = {:.3}",
-            md[2], s.f1
-        );
+            md[2],
+            s.f1
+        )?;
     }
     if results.len() > 1 {
-        println!("mAP_max = {map_max:.3} ({map_file})");
-        println!("F1_max  = {f1_max:.3} ({f1_file})");
+        outln!("mAP_max = {map_max:.3} ({map_file})")?;
+        outln!("F1_max  = {f1_max:.3} ({f1_file})")?;
     }
     Ok(())
 }

@@ -173,21 +173,37 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         generate(&request, &LogProgress)
     }?;
     if let Some(table) = &report.table {
-        print_table(&DatasetLayout::new(&a.out), table);
+        print_table(&DatasetLayout::new(&a.out), table)?;
     }
     Ok(())
 }
 
-fn print_table(layout: &DatasetLayout, table: &[ballast_dataset::finalize::Table2Row]) {
-    println!("dataset {}", layout.root.display());
-    println!(
+fn print_table(
+    layout: &DatasetLayout,
+    table: &[ballast_dataset::finalize::Table2Row],
+) -> anyhow::Result<()> {
+    outln!("dataset {}", layout.root.display())?;
+    outln!(
         "{:<14} {:>6} {:>7} {:>7} {:>13} {:>14} {:>13}",
-        "gradation", "FI", "scenes", "images", "2D instances", "mean 3D points", "3D instances"
-    );
+        "gradation",
+        "FI",
+        "scenes",
+        "images",
+        "2D instances",
+        "mean 3D points",
+        "3D instances"
+    )?;
     for r in table {
-        println!(
+        outln!(
             "{:<14} {:>6.1} {:>7} {:>7} {:>13} {:>14.0} {:>13}",
-            r.gradation, r.fi, r.scenes, r.images, r.instances_2d, r.mean_points_3d, r.instances_3d
-        );
+            r.gradation,
+            r.fi,
+            r.scenes,
+            r.images,
+            r.instances_2d,
+            r.mean_points_3d,
+            r.instances_3d
+        )?;
     }
+    Ok(())
 }

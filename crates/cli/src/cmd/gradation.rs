@@ -41,64 +41,70 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     .with_context(|| format!("drawing gradation '{}'", g.name))?;
             }
             if json {
-                println!("{}", serde_json::to_string_pretty(&g.to_json())?);
+                outln!("{}", serde_json::to_string_pretty(&g.to_json())?)?;
             } else {
-                print_table(&g);
+                print_table(&g)?;
             }
             Ok(())
         }
         Action::List => {
-            println!("{:<10} {:>8} {:>8}  class", "name", "FI", "FI(9.5)");
+            outln!("{:<10} {:>8} {:>8}  class", "name", "FI", "FI(9.5)")?;
             for n in ballast_grading::presets::names() {
                 let i = ballast_grading::presets::preset(n)?.indices();
-                println!(
+                outln!(
                     "{n:<10} {:>8.2} {:>8.2}  {}",
                     i.fi,
                     i.fi_9_5,
                     i.class.label()
-                );
+                )?;
             }
             Ok(())
         }
     }
 }
 
-fn print_table(g: &Gradation) {
-    println!("gradation {}", g.name);
-    println!(
+fn print_table(g: &Gradation) -> anyhow::Result<()> {
+    outln!("gradation {}", g.name)?;
+    outln!(
         "{:<10} {:>9} {:>10} {:>10}",
-        "sieve", "size mm", "% passing", "% retained"
-    );
+        "sieve",
+        "size mm",
+        "% passing",
+        "% retained"
+    )?;
     let mut above = 100.0;
     for s in SIEVES {
         let p = g.passing(s.size);
-        println!(
+        outln!(
             "{:<10} {:>9.3} {:>10.2} {:>10.2}",
             s.label,
             s.size * 1e3,
             p,
             above - p
-        );
+        )?;
         above = p;
     }
-    println!("{:<10} {:>9} {:>10} {:>10.2}", "pan", "", "", above);
+    outln!("{:<10} {:>9} {:>10} {:>10.2}", "pan", "", "", above)?;
     let i = g.indices();
-    println!();
-    println!(
+    outln!()?;
+    outln!(
         "fouling index FI = P4.75 + P0.075     {:>7.2}  ({})",
         i.fi,
         i.class.label()
-    );
-    println!("3/8 in. variant  = P9.5 + P0.075      {:>7.2}", i.fi_9_5);
-    println!(
+    )?;
+    outln!("3/8 in. variant  = P9.5 + P0.075      {:>7.2}", i.fi_9_5)?;
+    outln!(
         "void contamination, solid volume      {:>7.2} %",
         i.void_contamination_solid
-    );
-    println!(
+    )?;
+    outln!(
         "void contamination, bulk / voids      {:>7.2} %  (fines porosity {}, coarse porosity {})",
-        i.void_contamination_bulk, i.fines_porosity, i.coarse_porosity
-    );
+        i.void_contamination_bulk,
+        i.fines_porosity,
+        i.coarse_porosity
+    )?;
     if let Some(d) = g.coarse_median() {
-        println!("median coarse size                    {:>7.2} mm", d * 1e3);
+        outln!("median coarse size                    {:>7.2} mm", d * 1e3)?;
     }
+    Ok(())
 }

@@ -43,10 +43,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?)?;
         return Ok(());
     }
-    println!(
+    outln!(
         "{:<24} {:>12} {:>11} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>6} {:>6}",
         "file",
         format!("V ({u}^3)"),
@@ -59,17 +59,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "sph",
         "AI",
         "conv"
-    );
+    )?;
     for (f, _, m) in &rows {
         let name = f
             .file_name()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        println!(
+        outln!(
             "{:<24} {:>12.6} {:>11.6} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>6.3} {:>6.4} {:>6.4} {:>6.4}",
             name, m.volume, m.area, m.d_eq, m.a, m.b, m.c, m.fer, m.sphericity, m.angularity, m.convexity
-        );
+        )?;
     }
-    println!("lengths in {u}; a <= b <= c: Feret box on the convex hull's principal axes");
+    outln!("lengths in {u}; a <= b <= c: Feret box on the convex hull's principal axes")?;
     Ok(())
 }

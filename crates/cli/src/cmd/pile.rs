@@ -93,6 +93,11 @@ fn parse_count(s: &str) -> anyhow::Result<(usize, usize)> {
     if a == 0 || a > b {
         return Err(bad());
     }
+    anyhow::ensure!(
+        b <= ballast_dataset::config::MAX_PILE_PARTICLES,
+        "--count '{s}': at most {} particles in one pile",
+        ballast_dataset::config::MAX_PILE_PARTICLES
+    );
     Ok((a, b))
 }
 
@@ -172,7 +177,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
     .map_err(anyhow::Error::msg)?;
     let p = &scene.pile;
-    println!(
+    outln!(
         "{}: {} coarse + {} small particles, {} grains; fines height {:.1} mm; depth {:.1} mm \
          ({:.2} median sizes); coverage {:.1}%; PSD within {:.3} points; settle {:.2} s",
         out.display(),
@@ -185,6 +190,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         100.0 * p.coverage,
         scene.psd_max_deviation.1,
         p.timings.settle_s
-    );
+    )?;
     Ok(())
 }

@@ -84,20 +84,34 @@ pub struct Args {
 }
 
 /// Runs the subcommand.
+/// Most rocks of a `--demo` scene (instances of 24 shapes: memory is not the bound, the
+/// settling and the JSON are).
+const MAX_DEMO_ROCKS: usize = 100_000;
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(n) = args.demo {
+        anyhow::ensure!(
+            (1..=MAX_DEMO_ROCKS).contains(&n),
+            "--demo {n}: 1 to {MAX_DEMO_ROCKS} rocks"
+        );
         let scene = ballast_render::test_scene::rock_scene(n, 0.5, true, args.seed.unwrap_or(0));
         let text = serde_json::to_string(&scene)?;
         std::fs::write(&args.scene, text)
             .with_context(|| format!("writing {}", args.scene.display()))?;
-        println!(
+        outln!(
             "wrote demo scene with {n} rocks to {}",
             args.scene.display()
-        );
+        )?;
         return Ok(());
     }
     if args.max_depth == 0 {
         anyhow::bail!("--max-depth must be >= 1");
+    }
+    if !args.exposure_ev.is_finite() {
+        anyhow::bail!(
+            "--exposure-ev {}: must be a number of stops",
+            args.exposure_ev
+        );
     }
     if let Some(t) = args.noise_threshold {
         if !(t > 0.0 && t.is_finite()) {
@@ -108,7 +122,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let t0 = std::time::Instant::now();
-    let saved = if is_saved_scene(&args.scene) {
+    // A folder can only be a generated scene's: its scene.json is read (and its faults named)
+    // as one, not the folder as a render scene file.
+    let saved = if args.scene.is_dir() || is_saved_scene(&args.scene) {
         Some(load_saved_scene(&args.scene).map_err(anyhow::Error::msg)?)
     } else {
         None
@@ -154,7 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     .with_context(|| format!("rendering {}", args.scene.display()))?;
     let rays: u64 = report.views.iter().map(|v| v.rays).sum();
     let secs: f64 = report.views.iter().map(|v| v.seconds).sum();
-    println!(
+    outln!(
         "rendered {} view(s) x {} lighting(s) at {}x{} / {} spp in {:.2} s ({:.2} Mrays/s); {} files in {}",
         report.views.len(),
         job.lightings.len(),
@@ -165,6 +181,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rays as f64 / secs.max(1e-9) / 1e6,
         report.files.len(),
         args.out.display()
-    );
+    )?;
     Ok(())
 }

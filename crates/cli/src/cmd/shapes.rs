@@ -59,11 +59,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.action {
         Action::Build { count, seed, out } => {
             anyhow::ensure!(count > 0, "--count must be at least 1");
+            anyhow::ensure!(
+                count <= ballast_dataset::config::MAX_LIBRARY_SHAPES,
+                "--count {count}: at most {} procedural shapes",
+                ballast_dataset::config::MAX_LIBRARY_SHAPES
+            );
             let lib = Library::procedural(count, seed)
                 .with_context(|| format!("building {count} shapes with seed {seed}"))?;
             lib.save(&out)
                 .with_context(|| format!("writing library to {}", out.display()))?;
-            report(&out, &lib.stats());
+            report(&out, &lib.stats())?;
         }
         Action::Import {
             files,
@@ -75,38 +80,38 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let (lib, sources) = ballast_shapes::import::import_with(&files, unit, hull_faces)?;
             ballast_shapes::library::save_with_sources(&lib, &sources, &out)
                 .with_context(|| format!("writing library to {}", out.display()))?;
-            report(&out, &lib.stats());
+            report(&out, &lib.stats())?;
         }
         Action::Stats { dir, json } => {
             let lib = Library::load(&dir)
                 .with_context(|| format!("reading library {}", dir.display()))?;
             let st = lib.stats();
             if json {
-                println!("{}", serde_json::to_string_pretty(&st)?);
+                outln!("{}", serde_json::to_string_pretty(&st)?)?;
             } else {
-                print_stats(&st);
+                print_stats(&st)?;
             }
         }
     }
     Ok(())
 }
 
-fn report(out: &Path, st: &LibraryStats) {
-    println!("wrote {} shapes to {}", st.count, out.display());
-    print_stats(st);
+fn report(out: &Path, st: &LibraryStats) -> anyhow::Result<()> {
+    outln!("wrote {} shapes to {}", st.count, out.display())?;
+    print_stats(st)
 }
 
-fn print_stats(st: &LibraryStats) {
-    println!("{:<34} {:>9} {:>9} {:>9}", "metric", "median", "min", "max");
+fn print_stats(st: &LibraryStats) -> anyhow::Result<()> {
+    outln!("{:<34} {:>9} {:>9} {:>9}", "metric", "median", "min", "max")?;
     let row = |name: &str, s: &Spread| {
-        println!("{name:<34} {:>9.4} {:>9.4} {:>9.4}", s.median, s.min, s.max);
+        outln!("{name:<34} {:>9.4} {:>9.4} {:>9.4}", s.median, s.min, s.max)
     };
-    row("sphericity", &st.sphericity);
-    row("flat-and-elongated ratio c/a", &st.fer);
-    row("angularity index", &st.angularity);
-    row("convexity V/V_hull", &st.convexity);
-    row("render triangles", &st.mesh_triangles);
-    row("collision hull triangles", &st.hull_triangles);
-    row("hull excess (fraction of d_eq)", &st.hull_excess);
-    row("hull volume / convex hull volume", &st.hull_volume_ratio);
+    row("sphericity", &st.sphericity)?;
+    row("flat-and-elongated ratio c/a", &st.fer)?;
+    row("angularity index", &st.angularity)?;
+    row("convexity V/V_hull", &st.convexity)?;
+    row("render triangles", &st.mesh_triangles)?;
+    row("collision hull triangles", &st.hull_triangles)?;
+    row("hull excess (fraction of d_eq)", &st.hull_excess)?;
+    row("hull volume / convex hull volume", &st.hull_volume_ratio)
 }
