@@ -111,6 +111,29 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
             "{key}: work was started"
         );
     }
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(&cfg, "[render]\nspp = 4294967295\n").unwrap();
+    fails(
+        bin().args([
+            "generate",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&dir.path().join("ds")),
+        ]),
+        &["render.spp", "4294967295"],
+    );
+    fails(
+        bin().args([
+            "generate",
+            "--threads",
+            "100000",
+            "--out",
+            s(&dir.path().join("ds")),
+        ]),
+        &["threads 100000", "at most"],
+    );
+    assert!(!dir.path().join("ds/scenes").exists());
     let scene = dir.path().join("demo.json");
     fails(
         bin().args(["render", "--demo", "4000000000", s(&scene)]),
@@ -251,6 +274,12 @@ fn coco_and_eval_inputs_name_the_file_and_item_at_fault() {
             s(&dir.path().join("split")),
         ]),
         &["badcat.json", "unknown category_id 7"],
+    );
+    let not_gt = write("manifest.json", serde_json::json!({"scenes": []}));
+    let dets = write("dets.json", serde_json::json!([]));
+    fails(
+        bin().args(["eval", "--gt", s(&not_gt), "--dt", s(&dets)]),
+        &["manifest.json", "not a COCO ground-truth file"],
     );
     let dt = write("dt.json", serde_json::json!({"a": 1}));
     fails(

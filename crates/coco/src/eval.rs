@@ -167,6 +167,14 @@ pub fn evaluate(
     dt_name: &str,
     params: &Params,
 ) -> Result<Summary, CocoError> {
+    // pycocotools scores such a file -1 everywhere; a dataset manifest or a misspelt key
+    // passed as ground truth must not read as a model that found nothing.
+    if gt.images.is_empty() || gt.categories.is_empty() {
+        return Err(CocoError::invalid(
+            std::path::Path::new(gt_name),
+            "no images or no categories: not a COCO ground-truth file",
+        ));
+    }
     let p = params;
     let mut max_dets = p.max_dets;
     max_dets.sort_unstable();

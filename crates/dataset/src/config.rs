@@ -77,6 +77,8 @@ pub const MAX_LIBRARY_SHAPES: usize = 100_000;
 pub const MAX_PILE_PARTICLES: usize = 1_000_000;
 /// Most lightings (images per view) of one scene.
 pub const MAX_LIGHTINGS: usize = 99;
+/// Most samples a pixel (the paper renders 64; references for relMSE take a few thousand).
+pub const MAX_SPP: u32 = 65_536;
 /// Deepest dense pile, in median coarse sizes (the paper's piles are about 2 deep).
 pub use ballast_pile::scene::MAX_DEPTH_LAYERS;
 
@@ -510,8 +512,12 @@ impl Config {
                 "must be 8..16384 pixels",
             ));
         }
-        if r.spp == 0 {
-            return Err(bad("render.spp", 0, "must be at least 1"));
+        if !(1..=MAX_SPP).contains(&r.spp) {
+            return Err(bad(
+                "render.spp",
+                r.spp,
+                &format!("must be 1..{MAX_SPP} samples a pixel"),
+            ));
         }
         if let Some(t) = r.noise_threshold {
             if !(t > 0.0 && t.is_finite()) {

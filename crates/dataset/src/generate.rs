@@ -263,6 +263,11 @@ pub fn generate(
     progress: &dyn Progress,
 ) -> Result<GenerateReport, GenerateError> {
     let (config, base) = resolve_config(&request.config, &request.overrides)?;
+    if request.out.as_os_str().is_empty() {
+        return Err(GenerateError::Other(
+            "the output folder is an empty path; name one (--out DIR, out=...)".into(),
+        ));
+    }
     let layout = DatasetLayout::new(&request.out);
     let ids = config.scene_ids();
     let mut report = GenerateReport {
@@ -341,9 +346,19 @@ pub fn generate(
     Ok(report)
 }
 
+/// Most worker threads: past a few per core they only contend, and thousands exhaust the
+/// machine before any work is done.
+pub const MAX_THREADS: usize = 1024;
+
 /// Sizes the global rayon pool (the work inside scenes) once per process; output does not
 /// depend on it. Fails when the pool was already started with another size.
 pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
+    if threads > MAX_THREADS {
+        return Err(GenerateError::Other(format!(
+            "threads {threads}: at most {MAX_THREADS} (this machine has {})",
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        )));
+    }
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build_global()

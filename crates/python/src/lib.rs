@@ -20,8 +20,10 @@ use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+// Named by its full module path so that pickle (DataLoader workers, process pools) can
+// import it to carry the error back to the parent instead of failing there.
 create_exception!(
-    _native,
+    ballast_synth._native,
     BallastError,
     PyException,
     "An error of ballast-synth: one line naming the file, key or value at fault."

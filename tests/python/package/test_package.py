@@ -252,6 +252,37 @@ def test_path_frames_are_images_of_their_own_with_their_masks_and_copies(work: P
     assert sum("_denoised_frame" in im["file_name"] for im in den.images) == 6
 
 
+def test_bad_files_and_keywords_raise_ballast_error_even_from_dataloader_workers(work: Path) -> None:
+    """BallastError pickles (DataLoader workers and process pools carry it back, where an
+    unpicklable one hangs the loader); malformed COCO files, a missing image and bad keywords
+    are BallastErrors naming the file, record or keyword."""
+    import pickle
+
+    from torch.utils.data import DataLoader
+
+    from ballast_synth.torch import CocoDetection, collate
+
+    e = pickle.loads(pickle.dumps(BallastError("x.json: bad")))
+    assert type(e) is BallastError and e.args == ("x.json: bad",)
+    bad = work / "bad-coco.json"
+    for text in ("{}", "[]", "{trunc", '{"images": [{"file_name": "a.png"}], "annotations": []}'):
+        bad.write_text(text)
+        with pytest.raises(BallastError, match="bad-coco.json"):
+            CocoDetection(bad)
+    im = {"id": 1, "file_name": "missing.png", "width": 8, "height": 8}
+    bad.write_text(json.dumps({"images": [im], "annotations": [], "categories": [{"id": 1, "name": "b"}]}))
+    loader = DataLoader(CocoDetection(bad), batch_size=1, num_workers=2, collate_fn=collate, timeout=120)
+    with pytest.raises(BallastError, match="missing.png"):
+        next(iter(loader))
+    with pytest.raises(BallastError, match="resolution=-1"):
+        ballast_synth.generate(work / "tiny.toml", out=work / "never", resolution=-1)
+    with pytest.raises(BallastError, match="config dict"):
+        ballast_synth.generate({"render": {"noise_threshold": float("nan")}}, out=work / "never")
+    with pytest.raises(BallastError, match="empty path"):
+        ballast_synth.generate(work / "tiny.toml", out="", progress=False)
+    assert not (work / "never").exists()
+
+
 def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Path], cli: Path) -> None:
     g = ballast_synth.gradation("fi23")
     assert g["name"] and abs(g["indices"]["fi_9_5"] - 23) < 1.0 and len(g["sieves"]) > 5

@@ -143,6 +143,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if t == 0 {
                 bail!("--threads 0: need at least one thread");
             }
+            if t > ballast_dataset::generate::MAX_THREADS {
+                bail!(
+                    "--threads {t}: at most {}",
+                    ballast_dataset::generate::MAX_THREADS
+                );
+            }
             b = b.num_threads(t);
         }
         b.build().context("starting the worker threads")?

@@ -107,6 +107,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.max_depth == 0 {
         anyhow::bail!("--max-depth must be >= 1");
     }
+    if args.threads > ballast_dataset::generate::MAX_THREADS {
+        anyhow::bail!(
+            "--threads {}: at most {}",
+            args.threads,
+            ballast_dataset::generate::MAX_THREADS
+        );
+    }
     if !args.exposure_ev.is_finite() {
         anyhow::bail!(
             "--exposure-ev {}: must be a number of stops",

@@ -68,9 +68,28 @@ def generate(
     the seconds taken. Raises :class:`BallastError` with the CLI's message on bad input; the
     scenes completed before a failure stay on disk and a re-run resumes.
     """
+    # Checked here so a bad count is a BallastError naming its keyword, not a conversion's
+    # OverflowError or TypeError naming none.
+    for name, value, top in (
+        ("scenes", scenes, 2**32),
+        ("seed", seed, 2**64),
+        ("resolution", resolution, 2**32),
+        ("spp", spp, 2**32),
+        ("shards", shards, 2**32),
+        ("threads", threads, 2**64),
+    ):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < top):
+            raise BallastError(f"{name}={value!r}: must be a whole number from 0 to {top - 1}")
+    for v in fi or ():
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
+            raise BallastError(f"fi={list(fi or ())!r}: each must be a whole fouling index, e.g. 7 or 39")
     kwargs: dict[str, Any] = {}
     if isinstance(config, Mapping):
-        kwargs["config_json"] = json.dumps(config)
+        try:
+            # allow_nan=False: a NaN would reach the config parser as JSON it cannot read.
+            kwargs["config_json"] = json.dumps(config, allow_nan=False)
+        except (TypeError, ValueError) as e:
+            raise BallastError(f"config dict: {e}") from None
     elif config is not None:
         kwargs["config_path"] = os.fspath(config)
     report = _native.generate(

@@ -35,7 +35,7 @@ def _read_json(path: Path) -> Any:
             return json.load(f)
     except OSError as e:
         raise BallastError(f"{path}: {e.strerror}") from None
-    except json.JSONDecodeError as e:
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise BallastError(f"{path}: {e}") from None
 
 
@@ -85,6 +85,8 @@ class Scene:
 
     def _records(self, frame: Optional[int]) -> List[Dict[str, Any]]:
         """The COCO image records of the top view (``frame`` None) or of path frame ``frame``."""
+        if frame is not None and (not isinstance(frame, int) or isinstance(frame, bool)):
+            raise BallastError(f"scene {self.id}: frame={frame!r} must be a frame index (an int)")
         return [
             im
             for im in self.dataset.coco["images"]
@@ -196,11 +198,19 @@ class Dataset:
         self.manifest: Dict[str, Any] = _read_json(self.root / "dataset.json")
         #: ``coco/annotations.json`` as a dict.
         self.coco: Dict[str, Any] = _read_json(self.root / "coco" / "annotations.json")
-        #: Scene ids in plan order.
-        self.scene_ids: List[str] = [str(s["id"]) for s in self.manifest["scenes"]]
+        try:
+            #: Scene ids in plan order.
+            self.scene_ids: List[str] = [str(s["id"]) for s in self.manifest["scenes"]]
+        except (KeyError, TypeError) as e:
+            raise BallastError(f"{self.root / 'dataset.json'}: not a dataset manifest (scenes: {e})") from None
         self._by_image: Dict[int, List[Dict[str, Any]]] = {}
-        for a in self.coco["annotations"]:
-            self._by_image.setdefault(int(a["image_id"]), []).append(a)
+        try:
+            if not isinstance(self.coco.get("images"), list):
+                raise KeyError("images")
+            for a in self.coco["annotations"]:
+                self._by_image.setdefault(int(a["image_id"]), []).append(a)
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise BallastError(f"{self.root / 'coco' / 'annotations.json'}: not a COCO instance file ({e})") from None
 
     def __repr__(self) -> str:
         return f"Dataset({str(self.root)!r}, {len(self)} scenes)"

@@ -10,7 +10,6 @@ parsed COCO file and read every item from disk, so they pickle into ``DataLoader
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Tuple, Union
@@ -21,12 +20,17 @@ from torch.utils.data import Dataset as _TorchDataset
 
 from . import _native
 from ._native import BallastError
-from .dataset import decode_masks, image_root
+from .dataset import _read_json, decode_masks, image_root
 
 Target = Dict[str, Any]
 Transform = Callable[[torch.Tensor, Target], Tuple[torch.Tensor, Target]]
 
 __all__ = ["BallastDetection", "CocoDetection", "collate"]
+
+
+def _what(e: Exception) -> str:
+    """A malformed record's fault in a few words: a missing key is named as one."""
+    return f"no key {e}" if isinstance(e, KeyError) else str(e)
 
 
 class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
@@ -47,13 +51,15 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
         self.coco_file = Path(coco_file)
         self.image_dir = Path(image_dir) if image_dir is not None else image_root(coco_file)
         self.transform = transform
-        with open(self.coco_file, encoding="utf-8") as f:
-            coco = json.load(f)
-        self.images: List[Dict[str, Any]] = sorted(coco["images"], key=lambda im: int(im["id"]))
-        self.categories: List[Dict[str, Any]] = coco.get("categories", [])
-        self._anns: Dict[int, List[Dict[str, Any]]] = {}
-        for a in coco["annotations"]:
-            self._anns.setdefault(int(a["image_id"]), []).append(a)
+        coco = _read_json(self.coco_file)
+        try:
+            self.images: List[Dict[str, Any]] = sorted(coco["images"], key=lambda im: int(im["id"]))
+            self.categories: List[Dict[str, Any]] = coco.get("categories", [])
+            self._anns: Dict[int, List[Dict[str, Any]]] = {}
+            for a in coco["annotations"]:
+                self._anns.setdefault(int(a["image_id"]), []).append(a)
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise BallastError(f"{self.coco_file}: not a COCO instance file ({_what(e)})") from None
 
     def __len__(self) -> int:
         return len(self.images)
@@ -69,10 +75,19 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
 
     def __getitem__(self, index: int) -> Tuple[torch.Tensor, Target]:
         im = self.images[index]
+        try:
+            image, target = self._item(im, index)
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            raise BallastError(f"{self.coco_file}: image {im.get('id')}: {_what(e)}") from None
+        if self.transform is not None:
+            image, target = self.transform(image, target)
+        return image, target
+
+    def _item(self, im: Dict[str, Any], index: int) -> Tuple[torch.Tensor, Target]:
         w, h = int(im["width"]), int(im["height"])
         rgb = _native.read_rgb(str(self.image_path(im)))
         if rgb.shape[:2] != (h, w):
-            raise ValueError(f"{im['file_name']}: image is {rgb.shape[1]}x{rgb.shape[0]}, the COCO file says {w}x{h}")
+            raise ValueError(f"{im['file_name']} is {rgb.shape[1]}x{rgb.shape[0]}, the COCO file says {w}x{h}")
         image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
         anns = self.annotations(index)
         masks = decode_masks(anns, w, h) if anns else np.zeros((0, h, w), dtype=np.uint8)
@@ -85,8 +100,6 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
             "area": torch.tensor([float(a.get("area", 0.0)) for a in anns], dtype=torch.float32),
             "iscrowd": torch.tensor([int(a.get("iscrowd", 0)) for a in anns], dtype=torch.int64),
         }
-        if self.transform is not None:
-            image, target = self.transform(image, target)
         return image, target
 
 
