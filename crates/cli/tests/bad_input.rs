@@ -93,6 +93,7 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
             "pile.depth_layers",
             "1000000000",
         ),
+        ("[render]\nspp = 4294967295\n", "render.spp", "4294967295"),
     ] {
         let cfg = dir.path().join("c.toml");
         std::fs::write(&cfg, body).unwrap();
@@ -111,18 +112,6 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
             "{key}: work was started"
         );
     }
-    let cfg = dir.path().join("c.toml");
-    std::fs::write(&cfg, "[render]\nspp = 4294967295\n").unwrap();
-    fails(
-        bin().args([
-            "generate",
-            "--config",
-            s(&cfg),
-            "--out",
-            s(&dir.path().join("ds")),
-        ]),
-        &["render.spp", "4294967295"],
-    );
     fails(
         bin().args([
             "generate",
