@@ -101,7 +101,7 @@ pub fn finalize(
     let coco_path = coco_dir.join("annotations.json");
     let bytes = serde_json::to_vec(&coco).map_err(|e| io_err(&coco_path, e))?;
     write_atomic(&coco_path, &bytes)?;
-    let denoised = write_denoised_coco(&mut coco, layout, &coco_dir)?;
+    let denoised = write_denoised_coco(&mut coco, layout)?;
 
     let mut rows: BTreeMap<String, Table2Row> = BTreeMap::new();
     let mut points: BTreeMap<String, usize> = BTreeMap::new();
@@ -174,12 +174,15 @@ pub fn finalize(
 
 /// The denoised copy of the image `file_name` (`scenes/<id>/rgb_<lighting><suffix>.png`, as
 /// `scene::coco_entries` names it) under the name `render::output::write_denoised` gives it,
-/// `rgb_<lighting>_denoised<suffix>.png`: the suffix (`_frame<kkk>` for path frames) stays last.
+/// `rgb_<denoised name><suffix>.png`: the suffix (`_frame<kkk>` for path frames) stays last.
 fn denoised_file_name(file_name: &str, lighting: &str) -> Option<String> {
     let (dir, file) = file_name.rsplit_once('/').unwrap_or(("", file_name));
     let suffix = file.strip_prefix(&format!("rgb_{lighting}"))?;
     let suffix = suffix.strip_suffix(".png")?;
-    let file = format!("rgb_{lighting}_denoised{suffix}.png");
+    let file = format!(
+        "rgb_{}{suffix}.png",
+        ballast_render::denoise::denoised_name(lighting)
+    );
     Some(if dir.is_empty() {
         file
     } else {
@@ -193,12 +196,8 @@ fn denoised_file_name(file_name: &str, lighting: &str) -> Option<String> {
 /// It is written only when every image has its copy on disk: a dataset made partly without
 /// `outputs.denoised` gets none, and a stale one from an earlier finalize is removed.
 /// Returns whether it was written.
-fn write_denoised_coco(
-    coco: &mut Dataset,
-    layout: &DatasetLayout,
-    coco_dir: &std::path::Path,
-) -> Result<bool, DatasetError> {
-    let path = coco_dir.join(DENOISED_COCO.trim_start_matches("coco/"));
+fn write_denoised_coco(coco: &mut Dataset, layout: &DatasetLayout) -> Result<bool, DatasetError> {
+    let path = layout.root.join(DENOISED_COCO);
     let names: Option<Vec<String>> = coco
         .images
         .iter()

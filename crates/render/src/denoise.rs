@@ -142,7 +142,13 @@ pub fn denoise<F: Borrow<Film>>(
     denoise_in_bands(films, guides, s, BAND)
 }
 
-/// The denoised copies of `out`'s images, named `<lighting>_denoised`, from the guides the
+/// The name of lighting `lighting`'s denoised image (its file `rgb_<name><view suffix>.png`):
+/// one rule for the renderer's writer and the dataset's COCO file of the copies.
+pub fn denoised_name(lighting: &str) -> String {
+    format!("{lighting}_denoised")
+}
+
+/// The denoised copies of `out`'s images, named by [`denoised_name`], from the guides the
 /// render gathered ([`crate::RenderSettings::guides`], on every backend), which it takes from
 /// `out` and frees. The time goes to `out.stats.denoise_seconds`.
 pub fn denoise_output(out: &mut RenderOutput, s: &DenoiseSettings) -> Result<Vec<(String, Film)>> {
@@ -159,7 +165,7 @@ pub fn denoise_output(out: &mut RenderOutput, s: &DenoiseSettings) -> Result<Vec
     Ok(out
         .images
         .iter()
-        .map(|(n, _)| format!("{n}_denoised"))
+        .map(|(n, _)| denoised_name(n))
         .zip(clean)
         .collect())
 }
