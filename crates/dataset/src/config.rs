@@ -79,6 +79,8 @@ pub const MAX_PILE_PARTICLES: usize = 1_000_000;
 pub const MAX_LIGHTINGS: usize = 99;
 /// Most samples a pixel (the paper renders 64; references for relMSE take a few thousand).
 pub const MAX_SPP: u32 = 65_536;
+/// Pixels a side of every rendered grid: the images, the oblique views, the heightmap.
+const PIXELS: std::ops::RangeInclusive<u32> = 8..=16384;
 /// Deepest dense pile, in median coarse sizes (the paper's piles are about 2 deep).
 pub use ballast_pile::scene::MAX_DEPTH_LAYERS;
 
@@ -449,10 +451,7 @@ impl Config {
                 &format!("at most {MAX_PILE_PARTICLES} particles in one pile"),
             ));
         }
-        if !(p.depth_layers.is_finite()
-            && p.depth_layers > 0.0
-            && p.depth_layers <= MAX_DEPTH_LAYERS)
-        {
+        if !ballast_pile::scene::depth_layers_ok(p.depth_layers) {
             return Err(bad(
                 "pile.depth_layers",
                 p.depth_layers,
@@ -505,7 +504,7 @@ impl Config {
             }
         }
         let r = &self.render;
-        if !(8..=16384).contains(&r.resolution) {
+        if !PIXELS.contains(&r.resolution) {
             return Err(bad(
                 "render.resolution",
                 r.resolution,
@@ -567,7 +566,7 @@ impl Config {
             ("annotate.oblique_resolution", a.oblique_resolution),
             ("annotate.heightmap_resolution", a.heightmap_resolution),
         ] {
-            if !(8..=16384).contains(&px) {
+            if !PIXELS.contains(&px) {
                 return Err(bad(key, px, "must be 8..16384 pixels"));
             }
         }

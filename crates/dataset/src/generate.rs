@@ -350,15 +350,21 @@ pub fn generate(
 /// machine before any work is done.
 pub const MAX_THREADS: usize = 1024;
 
-/// Sizes the global rayon pool (the work inside scenes) once per process; output does not
-/// depend on it. Fails when the pool was already started with another size.
-pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
+/// Refuses a worker count above [`MAX_THREADS`]: one check for `generate`, `render` and `pile`.
+pub fn check_threads(threads: usize) -> Result<(), GenerateError> {
     if threads > MAX_THREADS {
         return Err(GenerateError::Other(format!(
             "threads {threads}: at most {MAX_THREADS} (this machine has {})",
             std::thread::available_parallelism().map_or(1, |n| n.get())
         )));
     }
+    Ok(())
+}
+
+/// Sizes the global rayon pool (the work inside scenes) once per process; output does not
+/// depend on it. Fails when the pool was already started with another size.
+pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
+    check_threads(threads)?;
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build_global()

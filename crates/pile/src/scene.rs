@@ -18,6 +18,12 @@ use serde::{Deserialize, Serialize};
 /// asks for tens of thousands of stones that no container holds.
 pub const MAX_DEPTH_LAYERS: f64 = 20.0;
 
+/// Whether `depth_layers` is a depth a dense pile can be built to: more than 0 and at most
+/// [`MAX_DEPTH_LAYERS`]. One check for the pile and the dataset config.
+pub fn depth_layers_ok(depth_layers: f64) -> bool {
+    depth_layers.is_finite() && depth_layers > 0.0 && depth_layers <= MAX_DEPTH_LAYERS
+}
+
 /// Everything that decides a scene's pile (with the library), so re-running it gives the
 /// same bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -185,10 +191,7 @@ pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> 
             }
         }
         Layout::Dense => {
-            if !(spec.depth_layers.is_finite()
-                && spec.depth_layers > 0.0
-                && spec.depth_layers <= MAX_DEPTH_LAYERS)
-            {
+            if !depth_layers_ok(spec.depth_layers) {
                 return Err(PileError::InvalidConfig {
                     field: "depth_layers",
                     value: format!("{}", spec.depth_layers),

@@ -143,12 +143,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if t == 0 {
                 bail!("--threads 0: need at least one thread");
             }
-            if t > ballast_dataset::generate::MAX_THREADS {
-                bail!(
-                    "--threads {t}: at most {}",
-                    ballast_dataset::generate::MAX_THREADS
-                );
-            }
+            ballast_dataset::generate::check_threads(t).context("--threads")?;
             b = b.num_threads(t);
         }
         b.build().context("starting the worker threads")?

@@ -83,11 +83,11 @@ pub struct Args {
     pub demo: Option<usize>,
 }
 
-/// Runs the subcommand.
 /// Most rocks of a `--demo` scene (instances of 24 shapes: memory is not the bound, the
 /// settling and the JSON are).
 const MAX_DEMO_ROCKS: usize = 100_000;
 
+/// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(n) = args.demo {
         anyhow::ensure!(
@@ -107,13 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.max_depth == 0 {
         anyhow::bail!("--max-depth must be >= 1");
     }
-    if args.threads > ballast_dataset::generate::MAX_THREADS {
-        anyhow::bail!(
-            "--threads {}: at most {}",
-            args.threads,
-            ballast_dataset::generate::MAX_THREADS
-        );
-    }
+    ballast_dataset::generate::check_threads(args.threads).context("--threads")?;
     if !args.exposure_ev.is_finite() {
         anyhow::bail!(
             "--exposure-ev {}: must be a number of stops",
