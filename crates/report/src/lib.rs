@@ -660,10 +660,10 @@ figcaption{{font-size:.85em;color:#555}}</style></head><body>\n<h1>Dataset repor
     }
 
     // Raw and denoised side by side, at the renderer's pixels.
-    let pairs: Vec<&SceneInfo> = ds
+    let pairs: Vec<(&SceneInfo, &Path, &Path)> = ds
         .scenes
         .iter()
-        .filter(|s| s.rgb.is_some() && s.rgb_denoised.is_some())
+        .filter_map(|s| Some((s, s.rgb.as_deref()?, s.rgb_denoised.as_deref()?)))
         .take(MAX_CROPS)
         .collect();
     if !pairs.is_empty() {
@@ -673,9 +673,7 @@ figcaption{{font-size:.85em;color:#555}}</style></head><body>\n<h1>Dataset repor
              {CROP} x {CROP} px at the image centre, one image pixel per screen pixel; the raw \
              render is the dataset's product (the first {MAX_CROPS} scenes that have copies).</p>\n<div class=\"grid\">"
         );
-        for (ci, s) in pairs.iter().enumerate() {
-            let (raw, dn) = (s.rgb.as_ref(), s.rgb_denoised.as_ref());
-            let (raw, dn) = (raw.expect("filtered"), dn.expect("filtered"));
+        for (ci, &(s, raw, dn)) in pairs.iter().enumerate() {
             let name = format!("denoised_{ci}.png");
             let p = fig_dir.join(&name);
             side_by_side(raw, dn, &p)?;
