@@ -39,6 +39,26 @@ def _read_json(path: Path) -> Any:
         raise BallastError(f"{path}: {e}") from None
 
 
+def _what(e: Exception) -> str:
+    """A malformed record's fault in a few words: a missing key is named as one."""
+    return f"no key {e}" if isinstance(e, KeyError) else str(e)
+
+
+def _annotations_by_image(coco: Any, path: Path) -> Dict[int, List[Dict[str, Any]]]:
+    """A COCO file's annotations grouped by ``image_id``, after checking the file has the
+    shape of one (``images`` a list, ``annotations`` records with ``image_id``); a file that
+    does not is a :class:`BallastError` naming ``path``."""
+    by_image: Dict[int, List[Dict[str, Any]]] = {}
+    try:
+        if not isinstance(coco.get("images"), list):
+            raise KeyError("images")
+        for a in coco["annotations"]:
+            by_image.setdefault(int(a["image_id"]), []).append(a)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise BallastError(f"{path}: not a COCO instance file ({_what(e)})") from None
+    return by_image
+
+
 def image_root(coco_file: Union[str, "os.PathLike[str]"]) -> Path:
     """The folder the ``file_name``s of a COCO file are relative to: a dataset's
     ``coco/annotations.json`` names images from the dataset folder (``scenes/<id>/rgb_sun.png``,
@@ -203,14 +223,7 @@ class Dataset:
             self.scene_ids: List[str] = [str(s["id"]) for s in self.manifest["scenes"]]
         except (KeyError, TypeError) as e:
             raise BallastError(f"{self.root / 'dataset.json'}: not a dataset manifest (scenes: {e})") from None
-        self._by_image: Dict[int, List[Dict[str, Any]]] = {}
-        try:
-            if not isinstance(self.coco.get("images"), list):
-                raise KeyError("images")
-            for a in self.coco["annotations"]:
-                self._by_image.setdefault(int(a["image_id"]), []).append(a)
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
-            raise BallastError(f"{self.root / 'coco' / 'annotations.json'}: not a COCO instance file ({e})") from None
+        self._by_image = _annotations_by_image(self.coco, self.root / "coco" / "annotations.json")
 
     def __repr__(self) -> str:
         return f"Dataset({str(self.root)!r}, {len(self)} scenes)"

@@ -20,17 +20,12 @@ from torch.utils.data import Dataset as _TorchDataset
 
 from . import _native
 from ._native import BallastError
-from .dataset import _read_json, decode_masks, image_root
+from .dataset import _annotations_by_image, _read_json, _what, decode_masks, image_root
 
 Target = Dict[str, Any]
 Transform = Callable[[torch.Tensor, Target], Tuple[torch.Tensor, Target]]
 
 __all__ = ["BallastDetection", "CocoDetection", "collate"]
-
-
-def _what(e: Exception) -> str:
-    """A malformed record's fault in a few words: a missing key is named as one."""
-    return f"no key {e}" if isinstance(e, KeyError) else str(e)
 
 
 class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
@@ -52,13 +47,11 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
         self.image_dir = Path(image_dir) if image_dir is not None else image_root(coco_file)
         self.transform = transform
         coco = _read_json(self.coco_file)
+        self._anns = _annotations_by_image(coco, self.coco_file)
         try:
             self.images: List[Dict[str, Any]] = sorted(coco["images"], key=lambda im: int(im["id"]))
             self.categories: List[Dict[str, Any]] = coco.get("categories", [])
-            self._anns: Dict[int, List[Dict[str, Any]]] = {}
-            for a in coco["annotations"]:
-                self._anns.setdefault(int(a["image_id"]), []).append(a)
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
+        except (KeyError, TypeError, ValueError) as e:
             raise BallastError(f"{self.coco_file}: not a COCO instance file ({_what(e)})") from None
 
     def __len__(self) -> int:
