@@ -51,6 +51,8 @@ pub fn relative_file_name(file: &Path, dir: &Path) -> String {
 pub fn image_root(coco_file: &Path) -> PathBuf {
     let dir = match coco_file.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        // The root has no parent, and is not the current directory.
+        None if coco_file.has_root() => coco_file.to_path_buf(),
         _ => PathBuf::from("."),
     };
     if dir.file_name().is_some_and(|n| n == "coco") {
@@ -105,6 +107,8 @@ mod tests {
         );
         assert_eq!(image_root(Path::new("/d/train.json")), PathBuf::from("/d"));
         assert_eq!(image_root(Path::new("train.json")), PathBuf::from("."));
+        assert_eq!(image_root(Path::new("/")), PathBuf::from("/"));
+        assert_eq!(image_root(Path::new("/coco/a.json")), PathBuf::from("/"));
         let root = image_root(Path::new("/d/ds/coco/annotations.json"));
         assert_eq!(
             relative_file_name(Path::new("/d/ds/scenes/s0/rgb_sun.png"), &root),
