@@ -158,11 +158,14 @@ pub fn resolve_config(
             p.parent().map(Path::to_path_buf).unwrap_or_default(),
         ),
         ConfigSource::Value { value, name, base } => {
-            let c: Config =
-                serde_json::from_value(value.clone()).map_err(|e| ConfigError::Parse {
+            // A dict has no text to give a line of, so the error names the key path instead
+            // (`render.spp: invalid type ...`), as a file's error names its line.
+            let c: Config = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+                ConfigError::Parse {
                     file: name.clone(),
-                    message: e.to_string(),
-                })?;
+                    message: at_path(&e),
+                }
+            })?;
             (c, base.clone())
         }
     };
@@ -193,6 +196,17 @@ pub fn resolve_config(
     }
     c.validate()?;
     Ok((c, base))
+}
+
+/// A deserialisation error of a value without source text, led by the key path it happened
+/// at (`render.spp: invalid type: string "a", expected u32`); at the top level, the error alone.
+pub fn at_path<E: std::fmt::Display>(e: &serde_path_to_error::Error<E>) -> String {
+    let path = e.path().to_string();
+    if path == "." {
+        e.inner().to_string()
+    } else {
+        format!("{path}: {}", e.inner())
+    }
 }
 
 /// Writes the resolved config, or checks that a dataset already there was made with the
@@ -369,4 +383,43 @@ pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
         .num_threads(threads.max(1))
         .build_global()
         .map_err(|e| GenerateError::Other(format!("setting the thread count: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dict_error(value: serde_json::Value) -> String {
+        let source = ConfigSource::Value {
+            value,
+            name: "config dict".into(),
+            base: PathBuf::from("."),
+        };
+        match resolve_config(&source, &Overrides::default()) {
+            Ok(_) => panic!("the dict was accepted"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_config_dict_error_names_the_key_path() {
+        let e = dict_error(serde_json::json!({"render": {"spp": "many"}}));
+        assert!(
+            e.starts_with("config dict: render.spp: invalid type"),
+            "{e}"
+        );
+        let e = dict_error(serde_json::json!({"annotate": {"oblique_views": [1]}}));
+        assert!(
+            e.starts_with("config dict: annotate.oblique_views: "),
+            "{e}"
+        );
+        let e = dict_error(serde_json::json!({"render": {"colour": 1}}));
+        assert!(
+            e.contains("render.colour") && e.contains("unknown field"),
+            "{e}"
+        );
+        // The top level has no path to give, and no "." is printed for it.
+        let e = dict_error(serde_json::json!("fi7"));
+        assert!(e.starts_with("config dict: invalid type"), "{e}");
+    }
 }

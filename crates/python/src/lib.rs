@@ -7,10 +7,10 @@ use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
 use ballast_coco::eval::{evaluate as coco_evaluate, IouType, Params, STAT_NAMES};
-use ballast_coco::types::load_results;
+use ballast_coco::types::{load_results, Annotation};
 use ballast_coco::{Dataset as CocoDataset, Segmentation};
 use ballast_dataset::generate::{
-    generate as run_generate, set_threads, ConfigSource, GenerateError, GenerateRequest,
+    at_path, generate as run_generate, set_threads, ConfigSource, GenerateError, GenerateRequest,
     LogProgress, NoProgress, Overrides, Progress,
 };
 use ballast_dataset::Shard;
@@ -164,16 +164,18 @@ fn gradation(name: &str, base: Option<PathBuf>) -> PyResult<String> {
     serde_json::to_string(&g.to_json()).map_err(err)
 }
 
-/// COCO evaluation of the results file `dt` against `gt` (pycocotools-exact) as JSON.
+/// COCO evaluation against `gt` (pycocotools-exact) as JSON, of the results file `dt` or of
+/// `dt_json`, the JSON text of a list of results (errors then name the item: `detections[3].bbox`).
 #[pyfunction]
-#[pyo3(signature = (gt, dt, iou_type="segm", max_dets=(1, 10, 100), area_rng=(1024.0, 9216.0)))]
+#[pyo3(signature = (gt, dt=None, iou_type="segm", max_dets=(1, 10, 100), area_rng=(1024.0, 9216.0), dt_json=None))]
 fn evaluate(
     py: Python<'_>,
     gt: PathBuf,
-    dt: PathBuf,
+    dt: Option<PathBuf>,
     iou_type: &str,
     max_dets: (usize, usize, usize),
     area_rng: (f64, f64),
+    dt_json: Option<String>,
 ) -> PyResult<String> {
     let iou = match iou_type {
         "segm" => IouType::Segm,
@@ -192,9 +194,10 @@ fn evaluate(
     }
     md.sort_unstable();
     let (small, medium) = area_rng;
-    if !(small >= 0.0 && medium >= small) {
+    // Finite too: an infinite boundary would come back in the report as JSON null.
+    if !(small >= 0.0 && medium >= small && medium.is_finite()) {
         return Err(err(format!(
-            "area_rng: boundaries must satisfy 0 <= {small} <= {medium}"
+            "area_rng: boundaries must be finite and satisfy 0 <= {small} <= {medium}"
         )));
     }
     let params = Params {
@@ -204,22 +207,27 @@ fn evaluate(
     };
     py.detach(|| {
         let g = CocoDataset::load(&gt).map_err(|e| err(format!("reading ground truth: {e}")))?;
-        let d = load_results(&dt).map_err(|e| err(format!("reading detections: {e}")))?;
-        let s = coco_evaluate(
-            &g,
-            &gt.display().to_string(),
-            &d,
-            &dt.display().to_string(),
-            &params,
-        )
-        .map_err(err)?;
+        let (d, dt_name) = match (&dt, &dt_json) {
+            (Some(path), _) => (
+                load_results(path).map_err(|e| err(format!("reading detections: {e}")))?,
+                path.display().to_string(),
+            ),
+            (None, Some(text)) => {
+                let mut de = serde_json::Deserializer::from_str(text);
+                let d: Vec<Annotation> = serde_path_to_error::deserialize(&mut de)
+                    .map_err(|e| err(format!("detections: {}", at_path(&e))))?;
+                (d, "detections".to_string())
+            }
+            (None, None) => return Err(err("evaluate: give detections (a file or a list)")),
+        };
+        let s = coco_evaluate(&g, &gt.display().to_string(), &d, &dt_name, &params).map_err(err)?;
         let stats: serde_json::Map<String, serde_json::Value> = STAT_NAMES
             .iter()
             .zip(s.stats)
             .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
             .collect();
         serde_json::to_string(&serde_json::json!({
-            "gt": gt.display().to_string(), "dt": dt.display().to_string(),
+            "gt": gt.display().to_string(), "dt": dt.map(|p| p.display().to_string()),
             "iou_type": iou_type, "max_dets": params.max_dets, "area_rng": params.area_rng,
             "stats": stats, "mAP": s.map(), "mAR": s.mar(), "F1": s.f1,
         }))
@@ -313,12 +321,10 @@ fn decode_masks<'py>(
 }
 
 /// The folder the `file_name`s of the COCO file `coco_file` are relative to
-/// (`ballast_coco::paths::image_root`).
+/// (`ballast_coco::paths::image_root`); a path, so a name that is not UTF-8 survives.
 #[pyfunction]
-fn image_root(coco_file: PathBuf) -> String {
+fn image_root(coco_file: PathBuf) -> PathBuf {
     ballast_coco::paths::image_root(&coco_file)
-        .display()
-        .to_string()
 }
 
 /// The native module.

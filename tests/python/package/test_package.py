@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -283,6 +284,60 @@ def test_bad_files_and_keywords_raise_ballast_error_even_from_dataloader_workers
     assert not (work / "never").exists()
 
 
+def test_numpy_values_are_plain_values_and_bad_ones_are_named_by_their_key_path(
+    datasets: Dict[str, Path], work: Path
+) -> None:
+    """A model's outputs and a notebook's configs hold numpy values: they read as the plain
+    values they are. A value of the wrong type, a NaN or an unknown type is a BallastError
+    naming the key path or the list item, not a bare TypeError or a path-less one."""
+    import tomllib
+
+    def numpy_typed(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: numpy_typed(x) for k, x in v.items()}
+        if isinstance(v, list) and v and all(isinstance(x, float) for x in v):
+            return np.array(v)
+        if isinstance(v, int) and not isinstance(v, bool):
+            return np.int64(v)
+        return v
+
+    # The held-out set was made from this config as a plain dict, seed 4: the numpy-typed dict
+    # is the same config (another would be refused as "made with another config"), so all its
+    # scenes are complete already.
+    report = ballast_synth.generate(
+        numpy_typed(tomllib.loads((REPO / "tests" / "fixtures" / "tiny.toml").read_text())), out=datasets["held_out"], seed=np.uint64(4), progress=False
+    )
+    assert report["generated"] == [] and len(report["skipped"]) == 2, report
+    never = work / "never"
+    for config, key in (
+        ({"render": {"spp": "many"}}, r"config dict: render\.spp: invalid type"),
+        ({"annotate": {"oblique_views": [1]}}, r"config dict: annotate\.oblique_views: invalid type"),
+        ({"render": {"noise_threshold": float("nan")}}, r"config dict: render\.noise_threshold: nan is not a finite"),
+        ({"pile": {"container_m": [0.3, np.float32("inf")]}}, r"config dict: pile\.container_m\[1\]: inf"),
+        ({"render": {"spp": object()}}, r"config dict: render\.spp: a object"),
+    ):
+        with pytest.raises(BallastError, match=key):
+            ballast_synth.generate(config, out=never, progress=False)
+    with pytest.raises(BallastError, match=r"spp=.*2\.5.*: must be a whole number"):
+        ballast_synth.generate(None, out=never, spp=np.float64(2.5))
+    assert not never.exists()
+
+    gt = datasets["py"] / "coco" / "annotations.json"
+    plain = [dict(a, score=1.0) for a in json.loads(gt.read_text())["annotations"]]
+    as_numpy = [
+        dict(a, bbox=np.array(a["bbox"]), score=np.float32(1.0), image_id=np.int64(a["image_id"])) for a in plain
+    ]
+    e = ballast_synth.evaluate(gt, as_numpy)
+    assert e["stats"] == ballast_synth.evaluate(gt, plain)["stats"] and e["mAP"] == pytest.approx(1.0)
+    assert e["dt"] is None
+    with pytest.raises(BallastError, match=r"detections: \[1\]\.score: nan"):
+        ballast_synth.evaluate(gt, [plain[0], dict(plain[1], score=float("nan"))])
+    with pytest.raises(BallastError, match=r"detections: \[0\]\.bbox: invalid type"):
+        ballast_synth.evaluate(gt, [dict(plain[0], bbox="wide")])
+    with pytest.raises(BallastError, match="area_rng"):
+        ballast_synth.evaluate(gt, plain, area_rng=(1.0, float("inf")))
+
+
 def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Path], cli: Path) -> None:
     g = ballast_synth.gradation("fi23")
     assert g["name"] and abs(g["indices"]["fi_9_5"] - 23) < 1.0 and len(g["sieves"]) > 5
@@ -300,6 +355,10 @@ def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Pat
     assert e["mAP"] == pytest.approx(1.0) and e["F1"] == pytest.approx(1.0)
     with pytest.raises(BallastError, match="iou_type"):
         ballast_synth.evaluate(gt, perfect, iou_type="keypoints")
+    # The image root keeps a name that is not UTF-8, byte for byte, and the root is itself.
+    odd = os.fsdecode(b"/d/\xff/coco/a.json")
+    assert os.fsencode(ballast_synth.image_root(odd)) == b"/d/\xff"
+    assert ballast_synth.image_root("/") == Path("/")
 
 
 def test_the_wheel_installs_the_command(tmp_path: Path) -> None:

@@ -8,9 +8,9 @@ config gives the same bytes from either, and errors carry the same message.
 from __future__ import annotations
 
 import json
+import math
+import operator
 import os
-import tempfile
-from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Tuple, Union
 
 from . import _native
@@ -69,33 +69,27 @@ def generate(
     scenes completed before a failure stay on disk and a re-run resumes.
     """
     # Checked here so a bad count is a BallastError naming its keyword, not a conversion's
-    # OverflowError or TypeError naming none.
-    for name, value, top in (
-        ("scenes", scenes, 2**32),
-        ("seed", seed, 2**64),
-        ("resolution", resolution, 2**32),
-        ("spp", spp, 2**32),
-        ("shards", shards, 2**32),
-        ("threads", threads, 2**64),
-    ):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < top):
-            raise BallastError(f"{name}={value!r}: must be a whole number from 0 to {top - 1}")
-    for v in fi or ():
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
-            raise BallastError(f"fi={list(fi or ())!r}: each must be a whole fouling index, e.g. 7 or 39")
+    # OverflowError or TypeError naming none. numpy integers are whole numbers too.
+    scenes = _whole("scenes", scenes, 2**32)
+    seed = _whole("seed", seed, 2**64)
+    resolution = _whole("resolution", resolution, 2**32)
+    spp = _whole("spp", spp, 2**32)
+    shards = _whole("shards", shards, 2**32)
+    threads = _whole("threads", threads, 2**64)
+    if fi is not None:
+        try:
+            fi = [_whole("fi", v, 2**32) for v in fi]
+        except BallastError:
+            raise BallastError(f"fi={list(fi)!r}: each must be a whole fouling index, e.g. 7 or 39") from None
     kwargs: dict[str, Any] = {}
     if isinstance(config, Mapping):
-        try:
-            # allow_nan=False: a NaN would reach the config parser as JSON it cannot read.
-            kwargs["config_json"] = json.dumps(config, allow_nan=False)
-        except (TypeError, ValueError) as e:
-            raise BallastError(f"config dict: {e}") from None
+        kwargs["config_json"] = json.dumps(_plain(config, "config dict"))
     elif config is not None:
         kwargs["config_path"] = os.fspath(config)
     report = _native.generate(
         os.fspath(out),
         scenes=scenes,
-        fi=list(fi) if fi is not None else None,
+        fi=fi,
         seed=seed,
         resolution=resolution,
         spp=spp,
@@ -110,6 +104,55 @@ def generate(
     )
     result: dict[str, Any] = json.loads(report)
     return result
+
+
+def _whole(name: str, value: Any, top: int) -> Any:
+    """``value`` as a Python int in ``0..top``, or ``None``; anything else is a
+    :class:`BallastError` naming the keyword."""
+    if value is None:
+        return None
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        whole = operator.index(value)  # int, numpy integers; not floats or numpy bools
+    except TypeError:
+        whole = -1
+    if not 0 <= whole < top:
+        raise BallastError(f"{name}={value!r}: must be a whole number from 0 to {top - 1}")
+    return whole
+
+
+def _plain(value: Any, what: str, path: str = "") -> Any:
+    """``value`` as plain JSON data: numpy scalars and arrays become numbers and lists, paths
+    strings, tuples lists. A NaN, an infinity or any other type is a :class:`BallastError`
+    naming ``what`` and the key path (``config dict: render.spp: ...``), as the Rust side names
+    the path of a value of the wrong type."""
+
+    def fail(why: str) -> BallastError:
+        return BallastError(f"{what}: {path}: {why}" if path else f"{what}: {why}")
+
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise fail(f"{value} is not a finite number")
+        return float(value)
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise fail(f"key {k!r} is not a string")
+            out[k] = _plain(v, what, f"{path}.{k}" if path else k)
+        return out
+    if isinstance(value, os.PathLike):
+        return os.fsdecode(value)
+    if hasattr(value, "dtype") and hasattr(value, "tolist"):  # a numpy scalar or array
+        return _plain(value.tolist(), what, path)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, what, f"{path}[{i}]") for i, v in enumerate(value)]
+    raise fail(f"a {type(value).__name__}, not a number, string, list or dict")
 
 
 def morph(path: PathLike, unit: str = "m") -> dict[str, Any]:
@@ -137,14 +180,13 @@ def evaluate(
     """COCO evaluation of detections against the ground-truth file ``gt``, equal to
     pycocotools' ``COCOeval`` (``stats`` in its order), plus ``mAP``, ``mAR`` and ``F1``.
 
-    ``dt`` is a results file or a list of results (pycocotools ``loadRes`` format);
-    ``iou_type`` is ``"segm"`` or ``"bbox"``."""
+    ``dt`` is a results file or a list of results (pycocotools ``loadRes`` format, numpy
+    values allowed; an error names the item, ``detections: [3].bbox: ...``); ``iou_type`` is
+    ``"segm"`` or ``"bbox"``. The report's ``dt`` is the file, or ``None`` for a list."""
     if isinstance(dt, (str, os.PathLike)):
         text = _native.evaluate(os.fspath(gt), os.fspath(dt), iou_type, max_dets, area_rng)
     else:
-        with tempfile.TemporaryDirectory() as d:
-            p = Path(d) / "results.json"
-            p.write_text(json.dumps(list(dt)))
-            text = _native.evaluate(os.fspath(gt), str(p), iou_type, max_dets, area_rng)
+        items = json.dumps(_plain(list(dt), "detections"))
+        text = _native.evaluate(os.fspath(gt), None, iou_type, max_dets, area_rng, dt_json=items)
     result: dict[str, Any] = json.loads(text)
     return result
