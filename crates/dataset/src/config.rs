@@ -107,6 +107,30 @@ pub enum ConfigError {
     },
 }
 
+/// A config section, read from a table only. serde's derived structs also take a sequence and
+/// fill their fields in order, so `render = [96, 2]` set the resolution and the spp without a
+/// word; a section given as anything but a table is now an error naming it.
+fn table<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<T, D::Error> {
+    struct Table<T>(std::marker::PhantomData<T>);
+    impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Table<T> {
+        type Value = T;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a table of keys")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<T, A::Error> {
+            T::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+        }
+    }
+    d.deserialize_map(Table(std::marker::PhantomData))
+}
+
+/// [`table`] for an optional section (present: a table).
+fn some_table<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    table(d).map(Some)
+}
+
 /// Every knob of a dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -118,18 +142,25 @@ pub struct Config {
     /// Scenes per gradation.
     pub scenes_per_gradation: u32,
     /// The particle library.
+    #[serde(deserialize_with = "table")]
     pub library: LibraryConfig,
     /// Physics pile and fines.
+    #[serde(deserialize_with = "table")]
     pub pile: PileSection,
     /// Rendering.
+    #[serde(deserialize_with = "table")]
     pub render: RenderSection,
     /// Labels.
+    #[serde(deserialize_with = "table")]
     pub annotate: AnnotateSection,
     /// Which optional outputs to write.
+    #[serde(deserialize_with = "table")]
     pub outputs: OutputsSection,
     /// Looks of stones and fines, per-stone variation, fouling on the surface.
+    #[serde(deserialize_with = "table")]
     pub appearance: crate::appearance::AppearanceSection,
     /// Photographic variation of the colour images (all off by default).
+    #[serde(deserialize_with = "table")]
     pub photo: crate::photo::PhotoSection,
 }
 
@@ -280,7 +311,11 @@ pub struct RenderSection {
     pub textures: Option<String>,
     /// A camera path: `frames` more images per lighting, taken by the top camera moved along
     /// a straight path (see [`Trajectory`]). Absent by default.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_table"
+    )]
     pub trajectory: Option<Trajectory>,
 }
 
@@ -679,6 +714,31 @@ mod tests {
                 .to_string();
             assert!(e.contains(key) && e.contains(value), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn a_section_is_a_table_not_an_array_of_its_fields_in_order() {
+        for (text, line) in [
+            ("render = [96, 2]\n", "line 1"),
+            ("seed = 2\npile = []\n", "line 2"),
+            ("[render]\ntrajectory = [\"x\"]\n", "line 2"),
+        ] {
+            let e = Config::parse(text, "c.toml").unwrap_err().to_string();
+            assert!(
+                e.contains("c.toml") && e.contains(line) && e.contains("expected a table"),
+                "{text}: {e}"
+            );
+        }
+        // Tables, inline or not, still read, and an inline table is the same config.
+        let a = Config::parse("render = { resolution = 96, spp = 2 }\n", "c.toml").unwrap();
+        let b = Config::parse("[render]\nresolution = 96\nspp = 2\n", "c.toml").unwrap();
+        assert_eq!(a, b);
+        assert_eq!((a.render.resolution, a.render.spp), (96, 2));
+        // The error of a key inside a section still names its line.
+        let e = Config::parse("[annotate]\n\nmin_pixel = 3\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("min_pixel") && e.contains("line 3"), "{e}");
     }
 
     #[test]

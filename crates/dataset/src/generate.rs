@@ -418,6 +418,11 @@ mod tests {
             e.contains("render.colour") && e.contains("unknown field"),
             "{e}"
         );
+        let e = dict_error(serde_json::json!({"render": [96, 2]}));
+        assert!(
+            e.starts_with("config dict: render: invalid type: sequence, expected a table"),
+            "{e}"
+        );
         // The top level has no path to give, and no "." is printed for it.
         let e = dict_error(serde_json::json!("fi7"));
         assert!(e.starts_with("config dict: invalid type"), "{e}");
