@@ -109,7 +109,7 @@ pub enum ConfigError {
 
 /// A config section, read from a table only. serde's derived structs also take a sequence and
 /// fill their fields in order, so `render = [96, 2]` set the resolution and the spp without a
-/// word; a section given as anything but a table is now an error naming it.
+/// word; a section given as anything but a table is an error naming it.
 fn table<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<T, D::Error> {
     struct Table<T>(std::marker::PhantomData<T>);
     impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Table<T> {

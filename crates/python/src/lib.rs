@@ -165,7 +165,7 @@ fn gradation(name: &str, base: Option<PathBuf>) -> PyResult<String> {
 }
 
 /// COCO evaluation against `gt` (pycocotools-exact) as JSON, of the results file `dt` or of
-/// `dt_json`, the JSON text of a list of results (errors then name the item: `detections[3].bbox`).
+/// `dt_json`, the JSON text of a list of results (errors then name the item: `detections: [3].bbox`).
 #[pyfunction]
 #[pyo3(signature = (gt, dt=None, iou_type="segm", max_dets=(1, 10, 100), area_rng=(1024.0, 9216.0), dt_json=None))]
 fn evaluate(
