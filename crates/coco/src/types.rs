@@ -253,6 +253,15 @@ pub fn load_results(path: &Path) -> Result<Vec<Annotation>, CocoError> {
     }
 }
 
+/// A JSON array of results (`loadRes` format) given as text, not a file (a list handed over
+/// from Python): an error names the item and field, `[3].bbox: invalid type ...`.
+pub fn parse_results(text: &str) -> Result<Vec<Annotation>, String> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let results = ballast_core::de::with_path(&mut de)?;
+    de.end().map_err(|e| e.to_string())?;
+    Ok(results)
+}
+
 /// Writes any serialisable value as compact JSON, creating parent folders.
 pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), CocoError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -262,4 +271,24 @@ pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), CocoError> {
     let mut w = BufWriter::new(f);
     serde_json::to_writer(&mut w, v).map_err(|e| CocoError::json(path, e))?;
     w.flush().map_err(|e| CocoError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_results_list_error_names_the_item_and_field() {
+        let ok = r#"[{"image_id": 1, "category_id": 1, "bbox": [0, 0, 2, 2], "score": 0.5}]"#;
+        let r = parse_results(ok).unwrap();
+        assert_eq!((r.len(), r[0].image_id, r[0].score), (1, 1, Some(0.5)));
+        let bad = r#"[{"image_id": 1, "category_id": 1, "score": 1},
+                      {"image_id": 1, "category_id": 1, "bbox": "wide"}]"#;
+        let e = parse_results(bad).unwrap_err();
+        assert!(e.starts_with("[1].bbox: invalid type"), "{e}");
+        assert!(
+            parse_results("[] x").is_err(),
+            "trailing text is not a list"
+        );
+    }
 }

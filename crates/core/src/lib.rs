@@ -3,6 +3,7 @@
 //! its PNG/SVG figures.
 
 pub mod alloc_probe;
+pub mod de;
 pub mod interop;
 pub mod plot;
 pub mod rng;

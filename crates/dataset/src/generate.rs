@@ -160,10 +160,10 @@ pub fn resolve_config(
         ConfigSource::Value { value, name, base } => {
             // A dict has no text to give a line of, so the error names the key path instead
             // (`render.spp: invalid type ...`), as a file's error names its line.
-            let c: Config = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+            let c: Config = ballast_core::de::with_path(value.clone()).map_err(|message| {
                 ConfigError::Parse {
                     file: name.clone(),
-                    message: at_path(&e),
+                    message,
                 }
             })?;
             (c, base.clone())
@@ -196,17 +196,6 @@ pub fn resolve_config(
     }
     c.validate()?;
     Ok((c, base))
-}
-
-/// A deserialisation error of a value without source text, led by the key path it happened
-/// at (`render.spp: invalid type: string "a", expected u32`); at the top level, the error alone.
-pub fn at_path<E: std::fmt::Display>(e: &serde_path_to_error::Error<E>) -> String {
-    let path = e.path().to_string();
-    if path == "." {
-        e.inner().to_string()
-    } else {
-        format!("{path}: {}", e.inner())
-    }
 }
 
 /// Writes the resolved config, or checks that a dataset already there was made with the

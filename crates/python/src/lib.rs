@@ -7,10 +7,10 @@ use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
 use ballast_coco::eval::{evaluate as coco_evaluate, IouType, Params, STAT_NAMES};
-use ballast_coco::types::{load_results, Annotation};
+use ballast_coco::types::{load_results, parse_results};
 use ballast_coco::{Dataset as CocoDataset, Segmentation};
 use ballast_dataset::generate::{
-    at_path, generate as run_generate, set_threads, ConfigSource, GenerateError, GenerateRequest,
+    generate as run_generate, set_threads, ConfigSource, GenerateError, GenerateRequest,
     LogProgress, NoProgress, Overrides, Progress,
 };
 use ballast_dataset::Shard;
@@ -212,12 +212,10 @@ fn evaluate(
                 load_results(path).map_err(|e| err(format!("reading detections: {e}")))?,
                 path.display().to_string(),
             ),
-            (None, Some(text)) => {
-                let mut de = serde_json::Deserializer::from_str(text);
-                let d: Vec<Annotation> = serde_path_to_error::deserialize(&mut de)
-                    .map_err(|e| err(format!("detections: {}", at_path(&e))))?;
-                (d, "detections".to_string())
-            }
+            (None, Some(text)) => (
+                parse_results(text).map_err(|e| err(format!("detections: {e}")))?,
+                "detections".to_string(),
+            ),
             (None, None) => return Err(err("evaluate: give detections (a file or a list)")),
         };
         let s = coco_evaluate(&g, &gt.display().to_string(), &d, &dt_name, &params).map_err(err)?;
