@@ -105,6 +105,18 @@ pub fn scene_key(img: &crate::Image) -> String {
     }
 }
 
+/// What [`split`] keeps together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GroupBy {
+    /// All images of one scene ([`scene_key`]: the `scene` field, else the image's folder), so
+    /// no stone is seen in training and tested on under another light.
+    #[default]
+    Scene,
+    /// Each image on its own: photographs of different places, imported from VIA or label
+    /// maps, which carry no `scene` field and often share one folder.
+    Image,
+}
+
 /// Train / val / test fractions.
 #[derive(Debug, Clone, Copy)]
 pub struct Fractions {
@@ -128,6 +140,7 @@ pub fn split(
     in_dir: &Path,
     out_dir: &Path,
     f: Fractions,
+    by: GroupBy,
     seed: u64,
 ) -> Result<[Dataset; 3], CocoError> {
     let sum = f.train + f.val + f.test;
@@ -146,7 +159,12 @@ pub fn split(
     }
     let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, img) in ds.images.iter().enumerate() {
-        groups.entry(scene_key(img)).or_default().push(i);
+        let key = match by {
+            GroupBy::Scene => scene_key(img),
+            // Zero-padded, so the map's order is the images' order.
+            GroupBy::Image => format!("image:{i:020}"),
+        };
+        groups.entry(key).or_default().push(i);
     }
     let mut keys: Vec<&String> = groups.keys().collect();
     SeedKey::new(seed, 0, "split").rng().shuffle(&mut keys);
@@ -167,6 +185,27 @@ pub fn split(
             which[i] = s;
         }
         cum += g.len();
+    }
+    // A share asked for that gets no image is refused, not written as an empty file: a test
+    // set of nothing evaluates to nothing without an error.
+    for (s, share) in [f.train, f.val, f.test].into_iter().enumerate() {
+        if share > 0.0 && !ds.images.is_empty() && !which.contains(&s) {
+            let name = ["train", "val", "test"][s];
+            let hint = match by {
+                GroupBy::Scene => {
+                    " (by their scene field, else their folder); --by image splits images one by one"
+                }
+                GroupBy::Image => "",
+            };
+            return Err(CocoError::Invalid {
+                path: "split".into(),
+                msg: format!(
+                    "no image went to {name} ({name} {share}): the {} images form {} groups{hint}",
+                    ds.images.len(),
+                    groups.len()
+                ),
+            });
+        }
     }
     let mut out: [Dataset; 3] = Default::default();
     let mut img_split: BTreeMap<u64, usize> = BTreeMap::new();
@@ -216,6 +255,54 @@ mod tests {
             height: 1,
             extra,
         }
+    }
+
+    fn photos(n: u64) -> Dataset {
+        Dataset {
+            images: (0..n)
+                .map(|i| Image {
+                    id: i + 1,
+                    ..img(&format!("photos/p{i}.jpg"), None)
+                })
+                .collect(),
+            ..Dataset::default()
+        }
+    }
+
+    #[test]
+    fn photos_of_one_folder_split_by_image_and_an_empty_share_is_refused() {
+        let f = Fractions {
+            train: 0.7,
+            val: 0.0,
+            test: 0.3,
+        };
+        let ds = photos(10);
+        let (a, b) = (Path::new("."), Path::new("."));
+        // One folder, no scene field: one group, so the test share would be empty.
+        let e = split(&ds, a, b, f, GroupBy::Scene, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("no image went to test") && e.contains("10 images form 1 groups"),
+            "{e}"
+        );
+        assert!(e.contains("--by image"), "{e}");
+        let [train, val, test] = split(&ds, a, b, f, GroupBy::Image, 0).unwrap();
+        assert_eq!(
+            (train.images.len(), val.images.len(), test.images.len()),
+            (7, 0, 3)
+        );
+        // Deterministic for a seed, and another seed draws other images.
+        let again = split(&ds, a, b, f, GroupBy::Image, 0).unwrap();
+        assert_eq!(again[2].images, test.images);
+        let other = (1..20)
+            .map(|s| {
+                split(&ds, a, b, f, GroupBy::Image, s).unwrap()[2]
+                    .images
+                    .clone()
+            })
+            .any(|t| t != test.images);
+        assert!(other);
     }
 
     #[test]

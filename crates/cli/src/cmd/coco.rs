@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ballast_coco::ops::{merge, split, Fractions};
+use ballast_coco::ops::{merge, split, Fractions, GroupBy};
 use ballast_coco::via::{from_via, ViaOptions};
 use ballast_coco::Dataset;
 
@@ -58,10 +58,16 @@ enum Action {
         out: PathBuf,
     },
     /// Split a COCO file into train/val/test by scene (image field `scene`, else the image's
-    /// folder), deterministically for a seed; writes OUT/{train,val,test}.json.
+    /// folder) or image by image, deterministically for a seed; writes
+    /// OUT/{train,val,test}.json. A share asked for that would get no image is an error.
     Split {
         /// Input COCO file.
         input: PathBuf,
+        /// What stays together: `scene` (every image of a scene, or of a folder when images
+        /// have no `scene` field, in one split) or `image` (independent photos, e.g. from
+        /// `from-via`).
+        #[arg(long, value_enum, default_value = "scene")]
+        by: SplitBy,
         /// Share of images for training.
         #[arg(long, default_value_t = 0.8)]
         train: f64,
@@ -165,6 +171,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         Action::Split {
             input,
+            by,
             train,
             val,
             test,
@@ -177,6 +184,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 &dir_of(&input),
                 &out,
                 Fractions { train, val, test },
+                match by {
+                    SplitBy::Scene => GroupBy::Scene,
+                    SplitBy::Image => GroupBy::Image,
+                },
                 seed,
             )
             .with_context(|| format!("splitting {}", input.display()))?;
@@ -239,6 +250,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `coco split --by`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SplitBy {
+    Scene,
+    Image,
 }
 
 /// A COCO file read and checked ([`Dataset::validate`]), so that merge, split and to-yolo
