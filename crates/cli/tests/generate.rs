@@ -272,8 +272,38 @@ fn two_shards_plus_finalize_equal_one_unsharded_run() {
         "{err}"
     );
     ok(&generate(&cfg, &out, &["--shard", "0/2"]));
-    ok(&generate(&cfg, &out, &["--finalize"]));
+    // Finalize records the config the scenes were made with: another one is refused...
+    let o = generate(&cfg, &out, &["--finalize", "--spp", "9"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("config.toml") && err.contains("spp"),
+        "{err}"
+    );
+    // ... and with no config named, the dataset's own is taken (not the built-in defaults).
+    let o = bin()
+        .args(["generate", "--finalize", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&o);
+    // The report page is part of the dataset, the same bytes as the unsharded run's.
+    assert!(std::fs::read_to_string(out.join("report.html"))
+        .unwrap()
+        .contains("Table 2"));
     assert_same(reference(), &out);
+    // A folder that generate never wrote is no dataset, and is not created.
+    let none = dir.path().join("none");
+    let o = bin()
+        .args(["generate", "--finalize", "--out"])
+        .arg(&none)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("not a dataset folder"),
+        "{err}"
+    );
+    assert!(!none.exists());
 }
 
 #[test]
@@ -599,4 +629,87 @@ fn render_of_a_generated_scene_reproduces_its_images_and_takes_new_settings() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("config.toml"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn compact_meshes_are_library_shapes_whose_poses_give_the_world_meshes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = tiny_config(dir.path(), "");
+    let out = dir.path().join("ds");
+    ok(&generate(
+        &cfg,
+        &out,
+        &["--threads", "2", "--compact-meshes"],
+    ));
+    let reference = reference();
+    let scene = "scenes/s00000-fi7";
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join(scene).join("scene.json")).unwrap())
+            .unwrap();
+    let particles = doc["particles"].as_array().unwrap();
+    assert!(particles.len() > 10, "{} particles", particles.len());
+    let mesh = |p: &Path| ballast_mesh::read(p, ballast_core::Unit::M).unwrap();
+    for p in particles {
+        let id = p["id"].as_u64().unwrap();
+        assert!(!out
+            .join(scene)
+            .join(format!("meshes/particle_{id:05}.ply"))
+            .exists());
+        let shape = mesh(&out.join(scene).join(format!(
+            "meshes/shape_{:05}.ply",
+            p["shape"].as_u64().unwrap()
+        )));
+        let world = mesh(
+            &reference
+                .join(scene)
+                .join(format!("meshes/particle_{id:05}.ply")),
+        );
+        let f = |k: &str| -> Vec<f64> {
+            p[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let (t, q, s) = (
+            f("translation"),
+            f("rotation"),
+            p["scale"].as_f64().unwrap(),
+        );
+        assert_eq!(shape.vertices.len(), world.vertices.len(), "particle {id}");
+        assert_eq!(shape.triangles, world.triangles, "particle {id}");
+        for (v, w) in shape.vertices.iter().zip(&world.vertices) {
+            // rotation [x, y, z, w] applied to the scaled library point, then translation.
+            let v = [v[0] * s, v[1] * s, v[2] * s];
+            let u = [q[0], q[1], q[2]];
+            let cross = |a: [f64; 3], b: [f64; 3]| {
+                [
+                    a[1] * b[2] - a[2] * b[1],
+                    a[2] * b[0] - a[0] * b[2],
+                    a[0] * b[1] - a[1] * b[0],
+                ]
+            };
+            let c = cross(u, v);
+            let c2 = cross(
+                u,
+                [c[0] + q[3] * v[0], c[1] + q[3] * v[1], c[2] + q[3] * v[2]],
+            );
+            for k in 0..3 {
+                let r = v[k] + 2.0 * c2[k] + t[k];
+                assert!(
+                    (r - w[k]).abs() < 1e-6,
+                    "particle {id}: {r} against {}",
+                    w[k]
+                );
+            }
+        }
+    }
+    // Only the meshes differ: the images and masks are the same bytes.
+    for f in ["rgb_sun.png", "instance.png"] {
+        assert_eq!(
+            std::fs::read(out.join(scene).join(f)).unwrap(),
+            std::fs::read(reference.join(scene).join(f)).unwrap(),
+            "{f}"
+        );
+    }
 }

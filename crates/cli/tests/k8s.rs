@@ -222,7 +222,8 @@ fn the_manifests_run_what_the_slurm_scripts_run() {
         format!("pvc/{pvc_name}")
     );
 
-    // The ConfigMap's config is valid: with it, finalize gets as far as counting the scenes.
+    // The ConfigMap's config is valid: with it, finalize gets past the config to the
+    // (empty) dataset folder.
     let dir = tempfile::tempdir().unwrap();
     let shipped = dir.path().join(key);
     std::fs::write(&shipped, config_map["data"][key].as_str().unwrap()).unwrap();
@@ -235,12 +236,8 @@ fn the_manifests_run_what_the_slurm_scripts_run() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    let counts: Vec<&str> = err
-        .split_once(" scenes are not complete yet")
-        .map(|(head, _)| head.trim_start_matches("error: ").split(" of ").collect())
-        .unwrap_or_default();
     assert!(
-        !o.status.success() && counts.len() == 2 && counts[0] == counts[1],
+        !o.status.success() && err.contains("ds: not a dataset folder"),
         "{err}"
     );
 

@@ -56,6 +56,32 @@ pub struct Overrides {
     pub noise_threshold: Option<f32>,
     /// Write denoised copies of the images too (`outputs.denoised`).
     pub denoised: Option<bool>,
+    /// Library shapes plus poses instead of world meshes (`outputs.meshes = "compact"`).
+    pub compact_meshes: Option<bool>,
+}
+
+impl Overrides {
+    /// Does it set nothing?
+    pub fn is_empty(&self) -> bool {
+        let Overrides {
+            scenes,
+            fi,
+            seed,
+            resolution,
+            spp,
+            noise_threshold,
+            denoised,
+            compact_meshes,
+        } = self;
+        scenes.is_none()
+            && fi.is_none()
+            && seed.is_none()
+            && resolution.is_none()
+            && spp.is_none()
+            && noise_threshold.is_none()
+            && denoised.is_none()
+            && compact_meshes.is_none()
+    }
 }
 
 /// One run of `generate`.
@@ -194,6 +220,9 @@ pub fn resolve_config(
     if let Some(d) = o.denoised {
         c.outputs.denoised = d;
     }
+    if let Some(compact) = o.compact_meshes {
+        c.outputs.meshes = if compact { "compact" } else { "world" }.into();
+    }
     c.validate()?;
     Ok((c, base))
 }
@@ -202,20 +231,54 @@ pub fn resolve_config(
 /// same one (resuming or sharding with another config would mix incompatible scenes).
 fn pin_config(layout: &DatasetLayout, c: &Config) -> Result<(), GenerateError> {
     let path = layout.root.join("config.toml");
-    let text = c.to_toml();
     match std::fs::read_to_string(&path) {
-        Ok(old) if old == text => Ok(()),
-        Ok(old) => Err(GenerateError::Other(format!(
-            "{}: this dataset was made with another config ({}); use a new --out folder or the same settings",
-            path.display(),
-            first_difference(&old, &text)
-        ))),
+        Ok(old) => same_config(&path, &old, c),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            write_atomic(&path, text.as_bytes())?;
+            write_atomic(&path, c.to_toml().as_bytes())?;
             Ok(())
         }
         Err(e) => Err(GenerateError::Other(format!("{}: {e}", path.display()))),
     }
+}
+
+/// Refuses `c` unless it is the config pinned at `path` (whose text is `old`).
+fn same_config(path: &Path, old: &str, c: &Config) -> Result<(), GenerateError> {
+    let text = c.to_toml();
+    if old == text {
+        return Ok(());
+    }
+    Err(GenerateError::Other(format!(
+        "{}: this dataset was made with another config ({}); use a new --out folder or the same settings",
+        path.display(),
+        first_difference(old, &text)
+    )))
+}
+
+/// The config a finalize-only run works with: the one the dataset was made with. A request
+/// that names no config and no overrides takes the pinned `config.toml` as it is; one that
+/// does must name that same config, else the manifest would record settings its images were
+/// not made with.
+fn finalize_config(
+    layout: &DatasetLayout,
+    request: &GenerateRequest,
+    asked: Config,
+) -> Result<Config, GenerateError> {
+    let path = layout.root.join("config.toml");
+    let old = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(GenerateError::Other(format!(
+                "{}: not a dataset folder (it has no config.toml); finalize collects the scenes that generate wrote there",
+                layout.root.display()
+            )))
+        }
+        Err(e) => return Err(GenerateError::Other(format!("{}: {e}", path.display()))),
+    };
+    if matches!(request.config, ConfigSource::Default) && request.overrides.is_empty() {
+        return Ok(Config::parse(&old, &path.display().to_string())?);
+    }
+    same_config(&path, &old, &asked)?;
+    Ok(asked)
 }
 
 /// Where the config on disk (`old`) and the one asked for (`new`), both as
@@ -250,6 +313,21 @@ fn manifest_extra(c: &Config) -> serde_json::Value {
     })
 }
 
+/// Finalizes the dataset (manifest, COCO files) and writes its `report.html`, the page a
+/// user opens first (thumbnails, overlays, PSD curves, Table 2), as `ballast-synth report`
+/// does.
+fn finish(
+    layout: &DatasetLayout,
+    ids: &[String],
+    c: &Config,
+) -> Result<Vec<Table2Row>, GenerateError> {
+    let table = finalize(layout, ids, manifest_extra(c))?;
+    let page = layout.root.join("report.html");
+    ballast_report::write_report(&layout.root, &page)
+        .map_err(|e| GenerateError::Other(format!("{}: {e}", page.display())))?;
+    Ok(table)
+}
+
 /// The line logged for a finished scene.
 fn scene_line(id: &str, s: &SceneSummary, seconds: f64) -> String {
     format!(
@@ -282,7 +360,8 @@ pub fn generate(
         seconds: 0.0,
     };
     if request.finalize_only {
-        report.table = Some(finalize(&layout, &ids, manifest_extra(&config))?);
+        let config = finalize_config(&layout, request, config)?;
+        report.table = Some(finish(&layout, &config.scene_ids(), &config)?);
         return Ok(report);
     }
     let shard = request.shard;
@@ -340,7 +419,7 @@ pub fn generate(
         ));
     }
     if ids.iter().all(|id| layout.is_complete(id)) {
-        report.table = Some(finalize(&layout, &ids, manifest_extra(&config))?);
+        report.table = Some(finish(&layout, &ids, &config)?);
     } else {
         progress.note(
             "other shards' scenes are still missing; run `generate --finalize` when all are done",

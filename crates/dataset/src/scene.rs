@@ -725,12 +725,22 @@ fn export(
     stage("boxes, meshes, tables");
     let t4 = Instant::now();
     write_json(&dir.join("boxes3d.json"), &boxes_3d(pile, lib))?;
+    let mdir = dir.join("meshes");
+    std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
     if config.outputs.meshes == "world" {
-        let mdir = dir.join("meshes");
-        std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
         for p in &pile.particles {
             let path = mdir.join(format!("particle_{:05}.ply", p.id));
             ballast_mesh::write(&path, &world_mesh(p, lib)).map_err(|e| e.to_string())?;
+        }
+    } else {
+        // Compact: each library shape a particle uses, once, in its d_eq = 1 frame; a
+        // particle's world mesh is its pose in scene.json applied to it
+        // (rotation * (scale * v) + translation, as `Particle::to_world`).
+        let used: std::collections::BTreeSet<u32> =
+            pile.particles.iter().map(|p| p.shape).collect();
+        for s in used {
+            let path = mdir.join(format!("shape_{s:05}.ply"));
+            ballast_mesh::write(&path, &lib.shapes[s as usize].mesh).map_err(|e| e.to_string())?;
         }
     }
     write_psd_csv(&dir.join("psd.csv"), &scene.target, &scene.realised)?;

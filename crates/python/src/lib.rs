@@ -110,6 +110,7 @@ fn generate(
             spp,
             noise_threshold,
             denoised,
+            compact_meshes: None,
         },
         out,
         shard,

@@ -483,6 +483,17 @@ pub fn write_report(root: &Path, out: &Path) -> Result<ReportFiles, ReportError>
         .unwrap_or(Path::new("."));
     let fig_dir = out_dir.join(&fig_dir_name);
     std::fs::create_dir_all(&fig_dir).map_err(io(&fig_dir))?;
+    // A page inside its dataset (as finalize writes it) does not name the folder, so two
+    // copies of one dataset (a sharded run and a whole one) hold the same bytes.
+    let inside = match (out_dir.canonicalize(), root.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    let title = if inside {
+        "Dataset report".to_string()
+    } else {
+        format!("Dataset report: {}", ds.root.display())
+    };
     let mut figures = Vec::new();
     let mut html = String::new();
     let esc = |s: &str| {
@@ -506,8 +517,8 @@ pub fn write_report(root: &Path, out: &Path) -> Result<ReportFiles, ReportError>
 body{{font-family:sans-serif;margin:24px;color:#222;max-width:1180px}}h1{{font-size:1.6em}}h2{{margin-top:1.6em;border-bottom:1px solid #ccc}}\
 table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:4px 10px;text-align:right}}th{{background:#eee}}\
 .grid{{display:flex;flex-wrap:wrap;gap:12px}}.grid figure{{margin:0}}.grid img{{max-width:100%}}figure.plot img{{width:560px}}\
-figcaption{{font-size:.85em;color:#555}}</style></head><body>\n<h1>Dataset report: {}</h1>\n<p>{} scenes",
-        esc(&ds.root.display().to_string()),
+figcaption{{font-size:.85em;color:#555}}</style></head><body>\n<h1>{}</h1>\n<p>{} scenes",
+        esc(&title),
         ds.scenes.len()
     );
     if let Some(v) = &ds.tool_version {

@@ -55,7 +55,12 @@ pub struct Args {
     /// Worker threads (default: all cores). Output does not depend on it.
     #[arg(long, value_name = "T")]
     threads: Option<usize>,
-    /// Only build dataset.json and coco/annotations.json from the scenes on disk.
+    /// Write each particle's library shape once (meshes/shape_<id>.ply) and leave its pose
+    /// in scene.json, instead of a world-space mesh per particle (`outputs.meshes = "compact"`).
+    #[arg(long)]
+    compact_meshes: bool,
+    /// Only build dataset.json, coco/ and report.html from the scenes on disk, with the
+    /// dataset's own config.toml (a --config or override given must match it).
     #[arg(long)]
     finalize: bool,
 }
@@ -141,6 +146,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         spp: a.spp,
         noise_threshold: a.noise_threshold,
         denoised: a.denoised.then_some(true),
+        compact_meshes: a.compact_meshes.then_some(true),
     };
     // The config is checked before anything else happens (the thread pool, the shard).
     resolve_config(&config, &overrides)?;

@@ -62,6 +62,8 @@ def generate(
     Slurm array task (``SLURM_ARRAY_TASK_ID`` / ``SLURM_ARRAY_TASK_COUNT``) or a Kubernetes
     Indexed Job (``JOB_COMPLETION_INDEX`` of ``shards``), else all scenes. ``threads`` sizes the worker pool once per
     process. ``progress`` prints one line per stage and scene on stderr. The GIL is released while the scenes are made.
+    ``finalize=True`` only builds ``dataset.json``, ``coco/`` and ``report.html`` from the scenes
+    on disk, with the dataset's own ``config.toml`` (a config or override given must match it).
 
     Returns the run report: the scene ids generated, skipped (already complete) and busy
     (another process is on them), the per-gradation table once the dataset is finalized, and
