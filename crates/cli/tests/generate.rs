@@ -501,6 +501,22 @@ fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     let err =
         String::from_utf8_lossy(&generate(&bad, &dir.path().join("ds"), &[]).stderr).into_owned();
     assert!(err.contains("bad.toml") && err.contains("heap"), "{err}");
+    // Values out of range and unknown gradations name the file and line too.
+    std::fs::write(&bad, "seed = 1\n\n[render]\nspp = 0\n").unwrap();
+    let err =
+        String::from_utf8_lossy(&generate(&bad, &dir.path().join("ds"), &[]).stderr).into_owned();
+    assert!(
+        err.starts_with("error: ") && err.contains("bad.toml: line 4: `render.spp` = 0"),
+        "{err}"
+    );
+    std::fs::write(&bad, "seed = 1\ngradations = [\"fi7\", \"fi8\"]\n").unwrap();
+    let err =
+        String::from_utf8_lossy(&generate(&bad, &dir.path().join("ds"), &[]).stderr).into_owned();
+    assert!(
+        err.contains("bad.toml: line 2: gradations[1]: unknown gradation 'fi8'"),
+        "{err}"
+    );
+    assert!(!dir.path().join("ds").exists());
     let file = dir.path().join("a-file");
     std::fs::write(&file, "").unwrap();
     let o = generate(&tiny_config(dir.path(), ""), &file.join("ds"), &[]);

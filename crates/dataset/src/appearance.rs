@@ -209,7 +209,15 @@ impl AppearanceSection {
             }
             for s in list {
                 if !s.starts_with("folder:") {
-                    parse_look(key, s).map_err(|e| bad(key, format!("\"{s}\""), &e))?;
+                    parse_look(key, s).map_err(|e| {
+                        // The error's own key prefix is the one `bad` gives.
+                        let prefix = format!("appearance.{key}: ");
+                        bad(
+                            key,
+                            format!("\"{s}\""),
+                            e.strip_prefix(&prefix).unwrap_or(&e),
+                        )
+                    })?;
                 }
             }
         }

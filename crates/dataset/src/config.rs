@@ -105,6 +105,63 @@ pub enum ConfigError {
         /// What a valid value looks like.
         reason: String,
     },
+    /// A value out of range, with where it is written: `FILE: line N` or a dict's name.
+    #[error("{at}: `{key}` = {value}: {reason}")]
+    ValueAt {
+        /// The file and line, or the dict's name.
+        at: String,
+        /// Dotted key, e.g. `render.spp`.
+        key: String,
+        /// The value given.
+        value: String,
+        /// What a valid value looks like.
+        reason: String,
+    },
+}
+
+impl ConfigError {
+    /// A [`ConfigError::Value`] of the config `file` (whose text is `text`, when it has one)
+    /// as a [`ConfigError::ValueAt`] naming the file and the key's line; other errors as
+    /// they are.
+    pub fn located(self, file: &str, text: Option<&str>) -> ConfigError {
+        match self {
+            ConfigError::Value { key, value, reason } => {
+                let at = match text.and_then(|t| line_of(t, &key)) {
+                    Some(n) => format!("{file}: line {n}"),
+                    None => file.to_string(),
+                };
+                ConfigError::ValueAt {
+                    at,
+                    key,
+                    value,
+                    reason,
+                }
+            }
+            e => e,
+        }
+    }
+}
+
+/// The 1-based line where dotted `key` (`render.spp`, `pile.container_m[1]`) is written in
+/// the TOML `text`, if it is: its value's line, or for a section its header's.
+pub(crate) fn line_of(text: &str, key: &str) -> Option<usize> {
+    let doc = toml::de::DeTable::parse(text).ok()?;
+    let mut table = doc.get_ref();
+    let mut start = None;
+    for part in key.split('.') {
+        let name = part.split('[').next()?;
+        let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == name)?;
+        start = Some(k.span().start);
+        match v.get_ref() {
+            toml::de::DeValue::Table(t) => table = t,
+            _ => {
+                start = Some(v.span().start);
+                break;
+            }
+        }
+    }
+    let start = start?;
+    Some(text.get(..start)?.matches('\n').count() + 1)
 }
 
 /// A config section, read from a table only. serde's derived structs also take a sequence and
@@ -260,7 +317,7 @@ pub struct PileSection {
     /// Highest wave number of the relief, waves across the floor (layout default: 8, relief of
     /// 6 cm and longer on 0.5 m; 128 gives millimetre detail like the runner's displacement map).
     pub fines_displacement_max_wave: Option<u32>,
-    /// Floor size `[x, y]` in metres (layout default when absent: 0.5 x 0.5 dense, 1 x 1 paper).
+    /// Floor size `[x, y]` in metres (layout default when absent: 0.5 x 0.5 dense and paper, 1 x 1 sparse).
     pub container_m: Option<[f64; 2]>,
 }
 
@@ -307,8 +364,6 @@ pub struct RenderSection {
     pub lightings: Vec<LightingName>,
     /// `pinhole` (default) or `orthographic` (line-scan).
     pub camera: CameraKind,
-    /// Folder of user textures (PNG / JPEG), optional.
-    pub textures: Option<String>,
     /// A camera path: `frames` more images per lighting, taken by the top camera moved along
     /// a straight path (see [`Trajectory`]). Absent by default.
     #[serde(
@@ -328,7 +383,6 @@ impl Default for RenderSection {
             min_spp: None,
             lightings: vec![LightingName::Sun { at: None }, LightingName::Overcast],
             camera: CameraKind::Pinhole,
-            textures: None,
             trajectory: None,
         }
     }
@@ -423,7 +477,7 @@ impl Config {
             file: file.to_string(),
             message: one_line(&e.to_string()),
         })?;
-        c.validate()?;
+        c.validate().map_err(|e| e.located(file, Some(text)))?;
         Ok(c)
     }
 
@@ -714,6 +768,31 @@ mod tests {
                 .to_string();
             assert!(e.contains(key) && e.contains(value), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn a_value_out_of_range_names_the_file_and_its_line() {
+        let e = Config::parse("seed = 3\n\n[render]\nresolution = 96\nspp = 0\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "c.toml: line 5: `render.spp` = 0: must be 1..65536 samples a pixel"
+        );
+        let e = Config::parse("[pile]\ncontainer_m = [0.5,\n  -1]\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("c.toml: line 2: `pile.container_m`"), "{e}");
+        // A key checked from two others names the file at least.
+        let e = Config::parse("scenes_per_gradation = 0\n", "c.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("c.toml: line 1: `scenes_per_gradation` = 0"),
+            "{e}"
+        );
+        assert_eq!(line_of("[render]\nspp = 1\n", "render"), Some(1));
+        assert_eq!(line_of("[render]\nspp = 1\n", "render.resolution"), None);
     }
 
     #[test]

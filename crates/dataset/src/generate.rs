@@ -192,6 +192,8 @@ pub fn resolve_config(
                     message,
                 }
             })?;
+            // Checked before the overrides, as a file is, so that its errors name it.
+            c.validate().map_err(|e| e.located(name, None))?;
             (c, base.clone())
         }
     };
@@ -225,6 +227,29 @@ pub fn resolve_config(
     }
     c.validate()?;
     Ok((c, base))
+}
+
+/// A gradation that does not resolve, named where it was given: the `fi` override, or the
+/// config's `gradations[i]` with its file and line.
+fn gradation_error(request: &GenerateRequest, i: usize, e: GradingError) -> GenerateError {
+    if request.overrides.fi.is_some() {
+        return GenerateError::Other(format!("fi: {e}"));
+    }
+    let at = match &request.config {
+        ConfigSource::Default => "config".to_string(),
+        ConfigSource::Value { name, .. } => name.clone(),
+        ConfigSource::File(p) => {
+            let file = p.display().to_string();
+            let line = std::fs::read_to_string(p)
+                .ok()
+                .and_then(|t| crate::config::line_of(&t, "gradations"));
+            match line {
+                Some(n) => format!("{file}: line {n}"),
+                None => file,
+            }
+        }
+    };
+    GenerateError::Other(format!("{at}: gradations[{i}]: {e}"))
 }
 
 /// Writes the resolved config, or checks that a dataset already there was made with the
@@ -368,7 +393,8 @@ pub fn generate(
     let gradations: Vec<Gradation> = config
         .gradations
         .iter()
-        .map(|g| g.resolve(&base))
+        .enumerate()
+        .map(|(i, g)| g.resolve(&base).map_err(|e| gradation_error(request, i, e)))
         .collect::<Result<_, _>>()?;
     layout.prepare()?;
     pin_config(&layout, &config)?;
@@ -491,6 +517,8 @@ mod tests {
             e.starts_with("config dict: render: invalid type: sequence, expected a table"),
             "{e}"
         );
+        let e = dict_error(serde_json::json!({"render": {"spp": 0}}));
+        assert!(e.starts_with("config dict: `render.spp` = 0: "), "{e}");
         // The top level has no path to give, and no "." is printed for it.
         let e = dict_error(serde_json::json!("fi7"));
         assert!(e.starts_with("config dict: invalid type"), "{e}");
