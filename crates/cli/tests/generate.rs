@@ -729,3 +729,44 @@ fn compact_meshes_are_library_shapes_whose_poses_give_the_world_meshes() {
         );
     }
 }
+
+#[test]
+fn a_re_render_keeps_the_scenes_photo_options_and_its_drawn_lightings_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let photo = "\n[photo]\nexposure_ev = [-0.7, 0.7]\nwhite_balance = 0.1\n\
+                 sensor_noise_e = [500.0, 2000.0]\n";
+    let cfg = tiny_config(dir.path(), photo);
+    let out = dir.path().join("ds");
+    ok(&generate(&cfg, &out, &["--threads", "2", "--fi", "7"]));
+    let scene = out.join("scenes/s00000-fi7");
+    let render = |lighting: Option<&str>, to: &str| {
+        let again = dir.path().join(to);
+        let mut c = bin();
+        c.arg("render")
+            .arg(&scene)
+            .args(["--resolution", "96", "--spp", "2", "--out"])
+            .arg(&again);
+        if let Some(l) = lighting {
+            c.args(["--lighting", l]);
+        }
+        ok(&c.output().unwrap());
+        again
+    };
+    let same = |a: &Path, f: &str, b: &str| {
+        std::fs::read(a.join(f)).unwrap() == std::fs::read(scene.join(b)).unwrap()
+    };
+    // The photo options are recorded per image and applied again: the same bytes.
+    let own = render(None, "own");
+    for f in ["rgb_sun.png", "rgb_sun_2.png", "rgb_overcast.png"] {
+        assert!(same(&own, f, f), "{f} differs from the generated one");
+    }
+    // Named, each lighting is the scene's own of that name, the k-th sun its k-th sun.
+    let named = render(Some("overcast,sun"), "named");
+    assert!(same(&named, "rgb_overcast.png", "rgb_overcast.png"));
+    assert!(same(&named, "rgb_sun.png", "rgb_sun.png"));
+    let suns = render(Some("sun,sun"), "suns");
+    assert!(same(&suns, "rgb_sun_2.png", "rgb_sun_2.png"));
+    // A sun placed by hand is another picture.
+    let placed = render(Some("sun:50:135"), "placed");
+    assert!(!same(&placed, "rgb_sun.png", "rgb_sun.png"));
+}

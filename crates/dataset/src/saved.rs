@@ -12,6 +12,8 @@ use std::path::{Path, PathBuf};
 use ballast_pile::{Grains, Particle};
 use ballast_render::camera::{TopView, Trajectory};
 use ballast_render::job::Views;
+use ballast_render::light::{LightingName, LightingSpec};
+use ballast_render::photo::Photo;
 use ballast_render::RenderScene;
 use ballast_shapes::Library;
 
@@ -173,6 +175,74 @@ pub fn default_lightings_and_seed(
             0,
         ),
     }
+}
+
+/// The lightings of a render job and each image's photographic options. Without `names`
+/// (`render --lighting`), a generated scene's own lightings and photo options (so a re-render
+/// at its dataset's resolution and spp reproduces its images byte for byte), else sun,
+/// overcast and shade as plain renders. With names, a generated scene keeps what it drew for
+/// each name that leaves something open: the k-th bare `sun` is the scene's k-th sun (its
+/// place and turbidity), `shade` its shade, `hdr:FILE` its rotation of that map, each with
+/// its image's photo options; a name the scene has no lighting for, and `sun:EL:AZ`, get the
+/// fixed defaults ([`LightingName::default_spec`]) as a plain render.
+pub fn lightings_for(
+    saved: Option<&SavedScene>,
+    names: Option<&str>,
+) -> Result<(Vec<LightingSpec>, Vec<Photo>), String> {
+    let own = saved.map(|s| {
+        let n = s.recipe.lightings.len();
+        (
+            s.recipe.lightings.clone(),
+            crate::photo::photos_of(&s.recipe, n),
+        )
+    });
+    let Some(names) = names else {
+        return Ok(own.unwrap_or_else(|| {
+            let specs = default_lightings_and_seed(None).0;
+            let photos = vec![Photo::default(); specs.len()];
+            (specs, photos)
+        }));
+    };
+    let specs = LightingSpec::parse_list(names).map_err(|e| e.to_string())?;
+    let parsed: Vec<LightingName> = names
+        .split(',')
+        .map(str::trim)
+        .filter(|x| !x.is_empty())
+        .map(|n| LightingName::parse(n).map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()?;
+    let Some((own_specs, own_photos)) = own else {
+        let photos = vec![Photo::default(); specs.len()];
+        return Ok((specs, photos));
+    };
+    // The scene's lightings, each taken by at most one name.
+    let mut pool: Vec<(LightingSpec, Photo, bool)> = own_specs
+        .into_iter()
+        .zip(own_photos)
+        .map(|(l, p)| (l, p, false))
+        .collect();
+    let mut out = (Vec::new(), Vec::new());
+    for (name, fixed) in parsed.iter().zip(specs) {
+        let matches = |spec: &LightingSpec| match (name, spec) {
+            (LightingName::Sun { at: None }, LightingSpec::Sun { .. }) => true,
+            (LightingName::Shade, LightingSpec::Shade { .. }) => true,
+            (LightingName::Overcast, LightingSpec::Overcast) => true,
+            (LightingName::Uniform, LightingSpec::Uniform { .. }) => true,
+            (LightingName::Hdr(p), LightingSpec::Hdr { path, .. }) => p == path,
+            _ => false,
+        };
+        match pool.iter_mut().find(|(l, _, taken)| !*taken && matches(l)) {
+            Some((l, p, taken)) => {
+                *taken = true;
+                out.0.push(l.clone());
+                out.1.push(p.clone());
+            }
+            None => {
+                out.0.push(fixed);
+                out.1.push(Photo::default());
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The views `render --camera CAMERA` traces: for a generated scene, `topdown` is its

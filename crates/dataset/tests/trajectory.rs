@@ -212,6 +212,7 @@ fn every_frame_is_annotated_from_its_own_pass_and_particles_keep_their_ids() {
         adaptive: None,
         textures: TextureFolders::default(),
         denoised: false,
+        photos: Vec::new(),
     };
     run_job_on(&job, saved.render, std::time::Instant::now()).unwrap();
     for k in 0..FRAMES {

@@ -101,6 +101,10 @@ pub struct RenderJob {
     /// Also write a denoised copy of each image, `rgb_<lighting>_denoised<suffix>.png`
     /// ([`crate::denoise`], its default settings); the raw images keep their bytes.
     pub denoised: bool,
+    /// Photographic options of each lighting's image, in `lightings` order (a generated
+    /// scene's own, recorded in its recipe); missing ones are plain renders. `exposure_ev`
+    /// shifts every image's on top.
+    pub photos: Vec<Photo>,
 }
 
 /// User texture folders (PNG / JPEG, as the paper's 25 ballast + 38 fines library).
@@ -219,13 +223,13 @@ pub fn run_job_on(job: &RenderJob, mut scene: RenderScene, t0: Instant) -> Resul
             ..settings.clone()
         };
         let mut out = render_setups(&prepared, cam, &lights, &s)?;
-        let photos = vec![
-            Photo {
-                exposure_ev: job.exposure_ev,
-                ..Photo::default()
-            };
-            out.images.len()
-        ];
+        let photos: Vec<Photo> = (0..out.images.len())
+            .map(|i| {
+                let mut p = job.photos.get(i).cloned().unwrap_or_default();
+                p.exposure_ev += job.exposure_ev;
+                p
+            })
+            .collect();
         let suffix = role.suffix();
         files.extend(crate::output::write_all_photo(
             &out,

@@ -5,18 +5,17 @@
 //! `scene.json`: poses, fines and grains are read back, the library comes from the dataset's
 //! `config.toml`), or the JSON serialisation of `ballast_render::RenderScene` (documented in
 //! `ballast_render::scene`); `--demo N` writes such a file with N procedural rocks. A generated
-//! scene re-rendered at its dataset's resolution and spp, with its own lightings and seed (the
-//! defaults), reproduces the dataset's images byte for byte.
+//! scene re-rendered at its dataset's resolution and spp, with its own lightings, photo options
+//! and seed (the defaults), reproduces the dataset's images byte for byte.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use ballast_dataset::saved::{
-    default_lightings_and_seed, is_saved_scene, load_saved_scene, views_for,
+    default_lightings_and_seed, is_saved_scene, lightings_for, load_saved_scene, views_for,
 };
 use ballast_render::integrator::PathSettings;
 use ballast_render::job::{run_job, run_job_on, RenderJob, TextureFolders};
-use ballast_render::light::LightingSpec;
 use ballast_render::Adaptive;
 
 /// Arguments.
@@ -34,7 +33,10 @@ pub struct Args {
     #[arg(long, default_value_t = 16)]
     pub spp: u32,
     /// Comma-separated lightings: sun, sun:ELEV:AZ (degrees), overcast, shade, uniform, hdr:FILE
-    /// (.hdr/.exr). Default: a generated scene's own lightings, else sun,overcast,shade.
+    /// (.hdr/.exr). Default: a generated scene's own lightings, else sun,overcast,shade. For a
+    /// generated scene a name keeps what the scene drew for it (the k-th `sun` is its k-th sun,
+    /// with its image's [photo] options); `sun:ELEV:AZ` and names it has no lighting of are
+    /// fixed defaults.
     #[arg(long)]
     pub lighting: Option<String>,
     /// Views: topdown, ortho (line scan), ring:N (oblique views for point clouds) or
@@ -130,11 +132,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         None
     };
-    let (own_lightings, own_seed) = default_lightings_and_seed(saved.as_ref());
-    let lightings = match &args.lighting {
-        Some(l) => LightingSpec::parse_list(l).context("--lighting")?,
-        None => own_lightings,
-    };
+    let (_, own_seed) = default_lightings_and_seed(saved.as_ref());
+    let (lightings, photos) = lightings_for(saved.as_ref(), args.lighting.as_deref())
+        .map_err(anyhow::Error::msg)
+        .context("--lighting")?;
     let seed = args.seed.unwrap_or(own_seed);
     let job = RenderJob {
         scene: args.scene.clone(),
@@ -163,6 +164,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             tile_m: args.texture_tile,
         },
         denoised: args.denoised,
+        photos,
     };
     let report = match saved {
         Some(s) => run_job_on(&job, s.render, t0),
