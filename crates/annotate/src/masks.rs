@@ -214,6 +214,14 @@ impl DropCounts {
         }
     }
 
+    /// `n` times these counts added to `self` (a view's drops over its `n` images, one per
+    /// lighting, which share its masks).
+    pub fn add_times(&mut self, other: &DropCounts, n: u64) {
+        self.too_small += other.too_small * n;
+        self.mostly_hidden += other.mostly_hidden * n;
+        self.broken_up += other.broken_up * n;
+    }
+
     /// All drops.
     pub fn total(&self) -> u64 {
         self.too_small + self.mostly_hidden + self.broken_up

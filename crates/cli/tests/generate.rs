@@ -770,3 +770,37 @@ fn a_re_render_keeps_the_scenes_photo_options_and_its_drawn_lightings_by_name() 
     let placed = render(Some("sun:50:135"), "placed");
     assert!(!same(&placed, "rgb_sun.png", "rgb_sun.png"));
 }
+
+#[test]
+fn the_paper_layout_gives_its_labelled_small_particles_3d_labels_too() {
+    // The published runner labels the small particles on the fines (ids after the coarse
+    // ones); the 2D masks and the cloud name them, so they need meshes, boxes and morphology.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("paper.toml");
+    std::fs::write(
+        &cfg,
+        "seed = 3\ngradations = [\"fi30\"]\n[library]\ncount = 12\nseed = 5\n\
+         [pile]\nlayout = \"paper\"\ncount_min = 40\ncount_max = 50\n\
+         [render]\nresolution = 96\nspp = 1\nlightings = [\"sun\", \"overcast\"]\n\
+         [annotate]\nmin_pixels = 10\npointcloud_points = 20000\noblique_views = 2\n\
+         oblique_resolution = 64\nheightmap_resolution = 64\n",
+    )
+    .unwrap();
+    let out = dir.path().join("ds");
+    ok(&generate(&cfg, &out, &["--threads", "2"]));
+    let scene = out.join("scenes/s00000-fi30");
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(scene.join("scene.json")).unwrap()).unwrap();
+    let small = doc["pile"]["small_particles"].as_array().unwrap();
+    assert!(!small.is_empty());
+    for p in small {
+        let id = p["id"].as_u64().unwrap();
+        assert!(
+            scene.join(format!("meshes/particle_{id:05}.ply")).is_file(),
+            "{id}"
+        );
+    }
+    // Boxes hold their meshes, a, b, c are their sides, the overlay outlines the annotated
+    // masks and the drop count is the unannotated visible particles (tests/python/check_generate.py).
+    check_with_python_tools(&out);
+}

@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 
+use ballast_annotate::masks::DropCounts;
 use ballast_coco::{Category, Dataset};
 use serde::Serialize;
 use serde_json::{json, Value};
@@ -134,10 +135,17 @@ pub fn finalize(
     let dropped = summaries.iter().fold(
         json!({"too_small": 0, "mostly_hidden": 0, "broken_up": 0}),
         |mut acc, s| {
+            // Over every image, as the image and instance totals beside it; a scene from
+            // before the count was recorded, its top view's per image times its images.
+            let all = s.dropped_all_images.unwrap_or_else(|| {
+                let mut d = DropCounts::default();
+                d.add_times(&s.dropped, s.images as u64);
+                d
+            });
             for (k, v) in [
-                ("too_small", s.dropped.too_small),
-                ("mostly_hidden", s.dropped.mostly_hidden),
-                ("broken_up", s.dropped.broken_up),
+                ("too_small", all.too_small),
+                ("mostly_hidden", all.mostly_hidden),
+                ("broken_up", all.broken_up),
             ] {
                 acc[k] = json!(acc[k].as_u64().unwrap_or(0) + v);
             }

@@ -74,8 +74,14 @@ pub struct SceneSummary {
     /// Annotated 2D instances over the frame images.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub frame_instances_2d: usize,
-    /// Masks dropped per image, by reason.
+    /// Masks dropped per top-view image, by reason (every lighting of the top view drops the
+    /// same masks).
     pub dropped: DropCounts,
+    /// Masks dropped over all annotated images (top view and frames, every lighting), by
+    /// reason: the count beside `instances_2d + frame_instances_2d`. Absent in scenes made
+    /// before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dropped_all_images: Option<DropCounts>,
     /// Points in the fused cloud (0 when not written).
     pub points_3d: usize,
 }
@@ -567,6 +573,10 @@ struct Annotations {
     frame_instances_2d: usize,
     /// Masks the top view dropped, by reason.
     dropped: DropCounts,
+    /// Masks dropped over every annotated image.
+    dropped_all: DropCounts,
+    /// Ids of the particles the top view's images annotate (the overlay outlines these).
+    top_kept: std::collections::BTreeSet<u32>,
     seconds: f64,
 }
 
@@ -587,9 +597,12 @@ fn annotate(
     };
     let (mut images, mut instances_2d, mut frame_images, mut frame_instances_2d) = (0, 0, 0, 0);
     let mut dropped = DropCounts::default();
+    let mut dropped_all = DropCounts::default();
+    let mut top_kept = std::collections::BTreeSet::new();
     for r in std::iter::once(&renders.top).chain(&renders.frames) {
         let labels = labelling.annotate(&r.view.camera, &r.passes)?;
         let (i, a) = coco_entries(&plan.recipe, &r.view, &renders.lightings, &labels);
+        dropped_all.add_times(&labels.dropped, i.len() as u64);
         match r.view.role {
             ViewRole::Frame(_) => {
                 frame_images += i.len();
@@ -599,6 +612,7 @@ fn annotate(
                 images += i.len();
                 instances_2d += a.len();
                 dropped = labels.dropped;
+                top_kept = labels.kept.iter().map(|(m, _, _)| m.id).collect();
             }
         }
         coco.images.extend(i);
@@ -631,6 +645,8 @@ fn annotate(
         frame_images,
         frame_instances_2d,
         dropped,
+        dropped_all,
+        top_kept,
         seconds: t.elapsed().as_secs_f64(),
     })
 }
@@ -674,10 +690,17 @@ fn export(
     let top = &renders.top;
     let t2 = Instant::now();
     write_json(&dir.join("coco.json"), &labels.coco)?;
+    // The preview shows what the COCO file labels: dropped masks get no outline.
+    let annotated: Vec<u32> = top
+        .passes
+        .instance
+        .iter()
+        .map(|&id| if labels.top_kept.contains(&id) { id } else { 0 })
+        .collect();
     overlay::write_overlay(
         &dir.join("overlay.png"),
         &top.rgb,
-        &top.passes.instance,
+        &annotated,
         top.view.camera.width,
         top.view.camera.height,
     )
@@ -724,11 +747,18 @@ fn export(
     // Geometry labels: boxes, meshes, tables.
     stage("boxes, meshes, tables");
     let t4 = Instant::now();
-    write_json(&dir.join("boxes3d.json"), &boxes_3d(pile, lib))?;
+    // The particles the 2D labels are of get the 3D labels: the paper layout labels its
+    // small particles too (`Labelling::new`).
+    let labelled: Vec<&Particle> = if config.pile.layout == LayoutName::Paper {
+        pile.particles.iter().chain(&pile.small).collect()
+    } else {
+        pile.particles.iter().collect()
+    };
+    write_json(&dir.join("boxes3d.json"), &boxes_3d(&labelled, lib)?)?;
     let mdir = dir.join("meshes");
     std::fs::create_dir_all(&mdir).map_err(|e| werr(&mdir, e))?;
     if config.outputs.meshes == "world" {
-        for p in &pile.particles {
+        for p in &labelled {
             let path = mdir.join(format!("particle_{:05}.ply", p.id));
             ballast_mesh::write(&path, &world_mesh(p, lib)).map_err(|e| e.to_string())?;
         }
@@ -736,15 +766,14 @@ fn export(
         // Compact: each library shape a particle uses, once, in its d_eq = 1 frame; a
         // particle's world mesh is its pose in scene.json applied to it
         // (rotation * (scale * v) + translation, as `Particle::to_world`).
-        let used: std::collections::BTreeSet<u32> =
-            pile.particles.iter().map(|p| p.shape).collect();
+        let used: std::collections::BTreeSet<u32> = labelled.iter().map(|p| p.shape).collect();
         for s in used {
             let path = mdir.join(format!("shape_{s:05}.ply"));
             ballast_mesh::write(&path, &lib.shapes[s as usize].mesh).map_err(|e| e.to_string())?;
         }
     }
     write_psd_csv(&dir.join("psd.csv"), &scene.target, &scene.realised)?;
-    write_morphology_csv(&dir.join("morphology.csv"), pile, lib)?;
+    write_morphology_csv(&dir.join("morphology.csv"), &labelled, lib)?;
     let grains_path = dir.join("grains.bin");
     let f = std::fs::File::create(&grains_path).map_err(|e| werr(&grains_path, e))?;
     pile.grains
@@ -770,6 +799,7 @@ fn export(
         frame_images: labels.frame_images,
         frame_instances_2d: labels.frame_instances_2d,
         dropped: labels.dropped,
+        dropped_all_images: Some(labels.dropped_all),
         points_3d,
     };
     // scene.json: the recipe and everything the stages made of it.
@@ -811,20 +841,34 @@ fn export(
 }
 
 /// The oriented 3D box of every coarse particle (`boxes3d.json`).
-fn boxes_3d(pile: &ballast_pile::Pile, lib: &Library) -> Value {
+fn boxes_3d(particles: &[&Particle], lib: &Library) -> Result<Value, String> {
+    // Each shape's box in its own frame, from the render mesh's full convex hull (the
+    // morphology's a, b, c come from it), not the simplified collision hull, which is built
+    // within a tolerance and need not hold the mesh.
+    type Frame = (ballast_shapes::morphology::FeretBox, [f64; 3], [f64; 3]);
+    let mut frames: BTreeMap<u32, Frame> = BTreeMap::new();
     let mut boxes = Vec::new();
-    for p in &pile.particles {
-        let shape = &lib.shapes[p.shape as usize];
-        let fb = feret_box(&shape.hull);
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for v in &shape.hull.vertices {
-            for k in 0..3 {
-                let d = fb.axes[k][0] * v[0] + fb.axes[k][1] * v[1] + fb.axes[k][2] * v[2];
-                lo[k] = lo[k].min(d);
-                hi[k] = hi[k].max(d);
+    for p in particles {
+        let (fb, lo, hi) = match frames.entry(p.shape) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let shape = &lib.shapes[p.shape as usize];
+                let full = ballast_shapes::hull::convex_hull(&shape.mesh.vertices)
+                    .map_err(|e| format!("boxes3d: shape {}: {e}", shape.name))?;
+                let fb = feret_box(&full);
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for v in &shape.mesh.vertices {
+                    for k in 0..3 {
+                        let d = fb.axes[k][0] * v[0] + fb.axes[k][1] * v[1] + fb.axes[k][2] * v[2];
+                        lo[k] = lo[k].min(d);
+                        hi[k] = hi[k].max(d);
+                    }
+                }
+                e.insert((fb, lo, hi))
             }
-        }
+        };
+        let (fb, lo, hi) = (&*fb, &*lo, &*hi);
         let centre_local: [f64; 3] = (0..3).fold([0.0; 3], |acc, k| {
             let m = 0.5 * (lo[k] + hi[k]);
             [
@@ -848,7 +892,9 @@ fn boxes_3d(pile: &ballast_pile::Pile, lib: &Library) -> Value {
         let size: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]) * p.scale).collect();
         boxes.push(json!({"particle_id": p.id, "center": centre, "axes": axes, "size": size}));
     }
-    json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes})
+    Ok(
+        json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes}),
+    )
 }
 
 fn write_psd_csv(path: &Path, target: &Gradation, realised: &Gradation) -> Result<(), String> {
@@ -857,7 +903,8 @@ fn write_psd_csv(path: &Path, target: &Gradation, realised: &Gradation) -> Resul
         s.push_str(&format!(
             "{},{},{:.4},{:.4}\n",
             sv.label,
-            sv.size * 1e3,
+            // Whole micrometres: 2.36, not the 2.3600000000000003 of size * 1e3.
+            (sv.size * 1e6).round() / 1e3,
             target.passing(sv.size),
             realised.passing(sv.size)
         ));
@@ -865,20 +912,17 @@ fn write_psd_csv(path: &Path, target: &Gradation, realised: &Gradation) -> Resul
     std::fs::write(path, s).map_err(|e| werr(path, e))
 }
 
-fn write_morphology_csv(
-    path: &Path,
-    pile: &ballast_pile::Pile,
-    lib: &Library,
-) -> Result<(), String> {
+fn write_morphology_csv(path: &Path, particles: &[&Particle], lib: &Library) -> Result<(), String> {
     let f = std::fs::File::create(path).map_err(|e| werr(path, e))?;
     let mut w = std::io::BufWriter::new(f);
     let mut rows = String::from(
         "particle_id,shape,size_mm,mass_kg,volume_mm3,area_mm2,d_eq_mm,a_mm,b_mm,c_mm,fer,sphericity,angularity,convexity\n",
     );
-    for p in &pile.particles {
+    for p in particles {
         let m = lib.shapes[p.shape as usize].morphology.scaled(p.scale);
         rows.push_str(&format!(
-            "{},{},{:.4},{:.6},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
+            // mass_kg in full: six decimals of a kilogram are a 1e-3 error on a 1 g stone.
+            "{},{},{:.4},{},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
             p.id,
             p.shape,
             p.size * 1e3,
