@@ -356,8 +356,15 @@ fn finish(
 /// The line logged for a finished scene.
 fn scene_line(id: &str, s: &SceneSummary, seconds: f64) -> String {
     format!(
-        "scene {id}: {} particles, {} masks over {} images, FI {:.1} (target {:.1}), {:.1} s",
-        s.particles, s.instances_2d, s.images, s.realised_fi_9_5, s.target_fi_9_5, seconds
+        "scene {id}: {} particles, {} masks over {} images, FI {:.1} (P4.75 + P0.075; target {:.1}), 3/8 in. FI {:.1} (P9.5 + P0.075; target {:.1}), {:.1} s",
+        s.particles,
+        s.instances_2d,
+        s.images,
+        s.realised_fi,
+        s.target_fi,
+        s.realised_fi_9_5,
+        s.target_fi_9_5,
+        seconds
     )
 }
 

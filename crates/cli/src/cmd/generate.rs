@@ -189,10 +189,13 @@ fn print_table(
     table: &[ballast_dataset::finalize::Table2Row],
 ) -> anyhow::Result<()> {
     outln!("dataset {}", layout.root.display())?;
+    // "FI 3/8": the paper names its gradations by the 3/8 in. index (P9.5 + P0.075), which is
+    // not Selig's FI (P4.75 + P0.075, the scenes' `target_fi` in dataset.json).
+    let w = table.iter().map(|r| r.gradation.len()).max().unwrap_or(0).max(14);
     outln!(
-        "{:<14} {:>6} {:>7} {:>7} {:>13} {:>14} {:>13}",
+        "{:<w$} {:>6} {:>7} {:>7} {:>13} {:>14} {:>13}",
         "gradation",
-        "FI",
+        "FI 3/8",
         "scenes",
         "images",
         "2D instances",
@@ -201,7 +204,7 @@ fn print_table(
     )?;
     for r in table {
         outln!(
-            "{:<14} {:>6.1} {:>7} {:>7} {:>13} {:>14.0} {:>13}",
+            "{:<w$} {:>6.1} {:>7} {:>7} {:>13} {:>14.0} {:>13}",
             r.gradation,
             r.fi,
             r.scenes,
