@@ -298,3 +298,27 @@ fn broken_meshes_and_missing_files_are_one_line_with_the_reason_once() {
     assert_eq!(o.status.code(), Some(1));
     assert_eq!(err.matches("No such file").count(), 1, "{err}");
 }
+
+#[test]
+fn a_negative_threshold_and_a_half_given_scheduler_shard_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    // A negative number is a value to check, not an unknown flag.
+    fails(
+        bin().args(["generate", "--noise-threshold", "-1", "--out", s(&out)]),
+        &["render.noise_threshold", "-1", "positive"],
+    );
+    fails(
+        bin()
+            .args(["generate", "--out", s(&out)])
+            .env("JOB_COMPLETION_INDEX", "0"),
+        &["JOB_COMPLETION_INDEX=0", "--shards N"],
+    );
+    fails(
+        bin()
+            .args(["generate", "--out", s(&out)])
+            .env("SLURM_ARRAY_TASK_ID", "x"),
+        &["SLURM_ARRAY_TASK_ID=x", "not a whole number"],
+    );
+    assert!(!out.exists());
+}

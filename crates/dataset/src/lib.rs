@@ -42,6 +42,9 @@ pub enum DatasetError {
     /// A shard specification is malformed.
     #[error("shard '{0}': expected K/N with 0 <= K < N")]
     BadShard(String),
+    /// The scheduler's environment does not give a shard (worded in full).
+    #[error("{0}")]
+    ShardEnv(String),
     /// A scene failed; completed scenes are untouched.
     #[error("scene {scene}: {message}")]
     Scene {

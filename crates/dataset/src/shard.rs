@@ -30,23 +30,22 @@ impl Shard {
         get: impl Fn(&str) -> Option<String>,
         count: Option<u64>,
     ) -> Result<Option<Shard>, DatasetError> {
-        let num = |name: &str| -> Result<Option<u64>, DatasetError> {
-            match get(name) {
-                None => Ok(None),
-                Some(v) => v
-                    .trim()
-                    .parse()
-                    .map(Some)
-                    .map_err(|_| DatasetError::BadShard(format!("{name}={v}"))),
-            }
-        };
+        let num =
+            |name: &str| -> Result<Option<u64>, DatasetError> {
+                match get(name) {
+                    None => Ok(None),
+                    Some(v) => v.trim().parse().map(Some).map_err(|_| {
+                        DatasetError::ShardEnv(format!("{name}={v}: not a whole number"))
+                    }),
+                }
+            };
         if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
             let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
             let n = match count {
                 Some(n) => n,
                 None => num("SLURM_ARRAY_TASK_COUNT")?.ok_or_else(|| {
-                    DatasetError::BadShard(
-                        "SLURM_ARRAY_TASK_ID without SLURM_ARRAY_TASK_COUNT".into(),
+                    DatasetError::ShardEnv(
+                        "SLURM_ARRAY_TASK_ID is set without SLURM_ARRAY_TASK_COUNT; give the shard count (--shards N)".into(),
                     )
                 })?,
             };
@@ -54,8 +53,8 @@ impl Shard {
         }
         if let Some(k) = num("JOB_COMPLETION_INDEX")? {
             let n = count.ok_or_else(|| {
-                DatasetError::BadShard(format!(
-                    "JOB_COMPLETION_INDEX={k} needs the shard count (--shards N)"
+                DatasetError::ShardEnv(format!(
+                    "JOB_COMPLETION_INDEX={k} is set, but not the shard count: Kubernetes does not put it in the environment, so give it (--shards N)"
                 ))
             })?;
             return Self::new(k, n).map(Some);

@@ -38,7 +38,7 @@ pub struct Args {
     spp: Option<u32>,
     /// Adaptive sampling: a pixel stops once its estimated relative standard error is below
     /// this (`render.noise_threshold`; --spp is then the most a pixel takes).
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
     noise_threshold: Option<f32>,
     /// Also write a denoised copy of each image, rgb_<lighting>_denoised.png
     /// (`outputs.denoised`); the raw render is written as always.
@@ -191,7 +191,12 @@ fn print_table(
     outln!("dataset {}", layout.root.display())?;
     // "FI 3/8": the paper names its gradations by the 3/8 in. index (P9.5 + P0.075), which is
     // not Selig's FI (P4.75 + P0.075, the scenes' `target_fi` in dataset.json).
-    let w = table.iter().map(|r| r.gradation.len()).max().unwrap_or(0).max(14);
+    let w = table
+        .iter()
+        .map(|r| r.gradation.len())
+        .max()
+        .unwrap_or(0)
+        .max(14);
     outln!(
         "{:<w$} {:>6} {:>7} {:>7} {:>13} {:>14} {:>13}",
         "gradation",

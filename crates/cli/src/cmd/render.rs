@@ -71,7 +71,7 @@ pub struct Args {
     pub texture_tile: f32,
     /// Adaptive sampling: a pixel stops once its estimated relative standard error is below
     /// this (--spp is then the most a pixel takes; see ballast_render::Adaptive). Default: off.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
     pub noise_threshold: Option<f32>,
     /// Samples every pixel takes before adaptive sampling may stop it.
     #[arg(long, value_name = "N", default_value_t = 16)]
