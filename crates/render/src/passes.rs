@@ -33,8 +33,8 @@ pub fn render_passes(scene: &PreparedScene, camera: &Camera) -> Passes {
         .map(|y| {
             (0..w)
                 .map(|x| {
-                    let (ray, _) = camera.generate_ray(x as f64, y as f64);
-                    match scene.accel().intersect(&ray) {
+                    let (ray, hit) = first_hit(scene, camera, x as f64, y as f64);
+                    match hit {
                         Some(hit) => {
                             let (n, id) = hit_normal(scene, &hit, ray.dir);
                             let p: Vec3A = ray.origin + ray.dir * hit.t;
@@ -62,6 +62,49 @@ pub fn render_passes(scene: &PreparedScene, camera: &Camera) -> Passes {
         }
     }
     p
+}
+
+/// Offsets (pixels) of the pixel-centre ray's retries, a thousandth of a pixel each way.
+const NUDGES: [(f64, f64); 4] = [(1e-3, 0.0), (0.0, 1e-3), (-1e-3, 0.0), (0.0, -1e-3)];
+
+/// The first hit of the camera ray through pixel (x, y). The f32 ray-triangle test is not
+/// watertight: a ray through the shared edge of two triangles of a stone can miss both and
+/// meet the stone's far side from within, a depth centimetres too deep under the right id
+/// (about one pixel in 10^4). A ray from outside never meets a closed stone's back face first,
+/// so such a pixel is traced again a thousandth of a pixel off its centre; the first retry
+/// that meets a front face is kept (else the centre's hit, which no retry improved on).
+fn first_hit(
+    scene: &PreparedScene,
+    camera: &Camera,
+    x: f64,
+    y: f64,
+) -> (crate::accel::Ray, Option<crate::accel::Hit>) {
+    let trace = |u: f64, v: f64| {
+        let (ray, _) = camera.generate_ray(u, v);
+        let hit = scene.accel().intersect(&ray);
+        (ray, hit)
+    };
+    let through_a_seam = |ray: &crate::accel::Ray, hit: &Option<crate::accel::Hit>| {
+        hit.as_ref().is_some_and(|h| {
+            let acc = scene.accel();
+            let inst = acc.instance(h.instance);
+            // Stones only (particle ids): their meshes are closed and wound outward; the
+            // fines surface and the floor have no inside, and grains carry no id.
+            inst.particle_id != 0 && {
+                let [a, b, c] = acc.triangle(h.instance, h.triangle);
+                inst.dir_to_world((b - a).cross(c - a)).dot(ray.dir) > 0.0
+            }
+        })
+    };
+    let centre = trace(x, y);
+    if !through_a_seam(&centre.0, &centre.1) {
+        return centre;
+    }
+    NUDGES
+        .iter()
+        .map(|(dx, dy)| trace(x + dx, y + dy))
+        .find(|(ray, hit)| !through_a_seam(ray, hit))
+        .unwrap_or(centre)
 }
 
 /// A debug pass of the fouling a camera sees: per pixel the weight of the fines texture in the

@@ -379,3 +379,50 @@ fn scene_built_with_one_or_two_threads_renders_the_same_image() {
     assert_eq!(ra.images[0].1.pixels, rb.images[0].1.pixels);
     assert_eq!(ra.passes, rb.passes);
 }
+
+#[test]
+fn the_depth_pass_does_not_see_through_the_seams_of_a_stone() {
+    // The f32 ray-triangle test is not watertight: a pixel-centre ray through the shared edge of
+    // two triangles can miss both and meet the stone's far side from within, centimetres too
+    // deep. The pass retries such a pixel a thousandth of a pixel off its centre.
+    let scene = rock_scene(60, 0.3, false, 4);
+    let prepared = PreparedScene::build(&scene).unwrap();
+    let cam = Camera::top_down_orthographic(&scene.container, 1200, 1200, 1.5);
+    let pass = ballast_render::passes::render_passes(&prepared, &cam);
+    let acc = prepared.accel();
+    let (mut seams, mut stones) = (0, 0);
+    for y in 0..cam.height {
+        for x in 0..cam.width {
+            let (ray, _) = cam.generate_ray(x as f64, y as f64);
+            let k = (y * cam.width + x) as usize;
+            let Some(hit) = acc.intersect(&ray) else {
+                continue;
+            };
+            let inst = acc.instance(hit.instance);
+            if inst.particle_id == 0 {
+                continue;
+            }
+            stones += 1;
+            let [a, b, c] = acc.triangle(hit.instance, hit.triangle);
+            let depth = cam.depth_of(ray.origin + ray.dir * hit.t) as f32;
+            if inst.dir_to_world((b - a).cross(c - a)).dot(ray.dir) > 0.0 {
+                // Through a seam: the pass holds the stone's near side instead.
+                seams += 1;
+                assert_eq!(pass.instance[k], inst.particle_id, "pixel ({x}, {y})");
+                assert!(
+                    pass.depth[k] < depth - 1e-4,
+                    "pixel ({x}, {y}): pass depth {} against the far side's {depth}",
+                    pass.depth[k]
+                );
+            } else {
+                assert_eq!(pass.depth[k], depth, "pixel ({x}, {y})");
+            }
+        }
+    }
+    eprintln!("{seams} of {stones} stone pixels' centre rays went through a seam");
+    assert!(stones > 400_000, "{stones} stone pixels");
+    assert!(
+        seams > 0,
+        "no centre ray met a seam: the test shows nothing"
+    );
+}
