@@ -65,6 +65,11 @@ for scene in sorted(os.listdir(os.path.join(root, "scenes"))):
     assert len(v) > 0
     nrm = np.sqrt(v["nx"] ** 2 + v["ny"] ** 2 + v["nz"] ** 2)
     assert np.all(np.abs(nrm - 1) < 1e-3), "normals must be unit length"
+    # The cloud is of the sample: the container's footprint, not the floor around it.
+    box = json.load(open(os.path.join(root, "scenes", scene, "scene.json")))["pile"]["container"]
+    half = np.array([box["width"], box["depth"]]) / 2 + 1e-6
+    if np.any(np.abs(v["x"]) > half[0]) or np.any(np.abs(v["y"]) > half[1]):
+        sys.exit(f"{path}: points outside the {box['width']} x {box['depth']} m container")
     clouds += 1
 print(f"plyfile: {clouds} point clouds with the ten properties")
 

@@ -137,15 +137,23 @@ fn mix(mut z: u64) -> u64 {
 
 /// Fuses views and keeps at most `target` points: a uniform random subset whose choice depends
 /// only on `seed` and each point's (view, order), so the result is independent of threads.
+/// With `footprint` (half sides x, y of a rectangle centred on the origin, metres) only points
+/// over it are kept: oblique views also see the floor far outside the sample, which would
+/// otherwise take most of the point budget.
 pub fn fuse(
     views: &[ViewPasses<'_>],
     target: usize,
     seed: u64,
+    footprint: Option<[f32; 2]>,
 ) -> Result<Vec<Point>, AnnotateError> {
+    let inside =
+        |p: &Point| footprint.is_none_or(|[hx, hy]| p.xyz[0].abs() <= hx && p.xyz[1].abs() <= hy);
     let mut keyed: Vec<(u64, Point)> = Vec::new();
     for (v, view) in views.iter().enumerate() {
         for (k, p) in view_points(view)?.into_iter().enumerate() {
-            keyed.push((mix(seed ^ mix(((v as u64) << 40) | k as u64)), p));
+            if inside(&p) {
+                keyed.push((mix(seed ^ mix(((v as u64) << 40) | k as u64)), p));
+            }
         }
     }
     if keyed.len() > target {
@@ -326,6 +334,7 @@ mod tests {
             }],
             100,
             7,
+            None,
         )
         .unwrap();
         assert_eq!(fused.len(), 100);
@@ -338,9 +347,40 @@ mod tests {
             }],
             100,
             7,
+            None,
         )
         .unwrap();
         assert_eq!(fused, again);
+        // A footprint keeps the points over it only.
+        let all = fuse(
+            &[ViewPasses {
+                camera: &cam,
+                depth: &depth,
+                ids: &ids,
+                rgb: &rgb,
+            }],
+            usize::MAX,
+            7,
+            None,
+        )
+        .unwrap();
+        let half = [0.25f32, 0.1];
+        let over = |p: &&Point| p.xyz[0].abs() <= half[0] && p.xyz[1].abs() <= half[1];
+        let cropped = fuse(
+            &[ViewPasses {
+                camera: &cam,
+                depth: &depth,
+                ids: &ids,
+                rgb: &rgb,
+            }],
+            usize::MAX,
+            7,
+            Some(half),
+        )
+        .unwrap();
+        let want: Vec<&Point> = all.iter().filter(over).collect();
+        assert!(!want.is_empty() && want.len() < all.len());
+        assert_eq!(cropped.iter().collect::<Vec<_>>(), want);
     }
 
     #[test]

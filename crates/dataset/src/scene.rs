@@ -733,10 +733,13 @@ fn export(
                 rgb: &r.rgb,
             })
             .collect();
+        // The sample only: the container's footprint, not the floor the ring sees beyond it.
+        let size = plan.render.container.size;
         let cloud = fuse(
             &fused,
             config.annotate.pointcloud_points,
             recipe.render_seed,
+            Some([size[0] / 2.0, size[1] / 2.0]),
         )
         .map_err(|e| e.to_string())?;
         points_3d = cloud.len();
