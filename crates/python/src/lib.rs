@@ -63,7 +63,7 @@ fn size_pool(threads: usize) -> Result<(), GenerateError> {
 
 /// Generates (or resumes) a dataset; returns the run report as JSON.
 #[pyfunction]
-#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, noise_threshold=None, denoised=None, shard=None, shards=None, threads=None, progress=true, finalize=false))]
+#[pyo3(signature = (out, config_path=None, config_json=None, base=None, scenes=None, fi=None, seed=None, resolution=None, spp=None, noise_threshold=None, denoised=None, compact_meshes=None, shard=None, shards=None, threads=None, progress=true, finalize=false))]
 #[allow(clippy::too_many_arguments)] // Python keyword arguments, one per option
 fn generate(
     py: Python<'_>,
@@ -78,6 +78,7 @@ fn generate(
     spp: Option<u32>,
     noise_threshold: Option<f32>,
     denoised: Option<bool>,
+    compact_meshes: Option<bool>,
     shard: Option<String>,
     shards: Option<u64>,
     threads: Option<usize>,
@@ -110,7 +111,7 @@ fn generate(
             spp,
             noise_threshold,
             denoised,
-            compact_meshes: None,
+            compact_meshes,
         },
         out,
         shard,

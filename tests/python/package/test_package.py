@@ -57,9 +57,9 @@ def test_generate_writes_the_same_bytes_as_the_cli(datasets: Dict[str, Path]) ->
 def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     work: Path, cli: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A Slurm array task (task 1 of 2) with adaptive sampling and denoised copies from Python
-    writes what the CLI writes with ``--shard 1/2 --noise-threshold 0.05 --denoised``: the
-    second scene only, same bytes."""
+    """A Slurm array task (task 1 of 2) with adaptive sampling, denoised copies and compact
+    meshes from Python writes what the CLI writes with ``--shard 1/2 --noise-threshold 0.05
+    --denoised --compact-meshes``: the second scene only, same bytes."""
     monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "1")
     monkeypatch.setenv("SLURM_ARRAY_TASK_COUNT", "2")
     py = work / "py_shard"
@@ -68,6 +68,7 @@ def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
         out=py,
         noise_threshold=0.05,
         denoised=True,
+        compact_meshes=True,
         threads=2,
         progress=False,
     )
@@ -77,7 +78,7 @@ def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     c = work / "cli_shard"
     subprocess.run(
         [str(cli), "generate", "--config", str(work / "tiny.toml"), "--out", str(c),
-         "--shard", "1/2", "--noise-threshold", "0.05", "--denoised", "--threads", "2"],
+         "--shard", "1/2", "--noise-threshold", "0.05", "--denoised", "--compact-meshes", "--threads", "2"],
         check=True,
         capture_output=True,
     )
@@ -86,6 +87,9 @@ def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     assert [k for k in a if a[k] != b[k]] == []
     assert "noise_threshold = 0.05" in (py / "config.toml").read_text()
     assert "denoised = true" in (py / "config.toml").read_text()
+    assert 'meshes = "compact"' in (py / "config.toml").read_text()
+    meshes = [k for k in a if "/meshes/" in k]
+    assert meshes and all("/meshes/shape_" in k for k in meshes), meshes
     raw = sorted(k for k in a if k.endswith(".png") and "/rgb_" in k and "_denoised" not in k)
     assert raw and all(k.replace(".png", "_denoised.png") in a for k in raw), sorted(a)
 

@@ -45,6 +45,7 @@ def generate(
     spp: Optional[int] = None,
     noise_threshold: Optional[float] = None,
     denoised: Optional[bool] = None,
+    compact_meshes: Optional[bool] = None,
     shard: Optional[str] = None,
     shards: Optional[int] = None,
     threads: Optional[int] = None,
@@ -58,7 +59,8 @@ def generate(
     (per gradation), ``seed``, ``fi`` (the paper's gradations by fouling index), ``resolution``,
     ``spp``, ``noise_threshold`` (adaptive sampling, ``render.noise_threshold``) and ``denoised``
     (a denoised copy ``rgb_<lighting>_denoised.png`` beside each raw image,
-    ``outputs.denoised``) override the config as the CLI flags do; ``shard`` is ``"K/N"``, by default taken like the CLI's from a
+    ``outputs.denoised``) and ``compact_meshes`` (each library shape once, ``meshes/shape_<id>.ply``,
+    posed by ``scene.json``, ``outputs.meshes = "compact"``) override the config as the CLI flags do; ``shard`` is ``"K/N"``, by default taken like the CLI's from a
     Slurm array task (``SLURM_ARRAY_TASK_ID`` / ``SLURM_ARRAY_TASK_COUNT``) or a Kubernetes
     Indexed Job (``JOB_COMPLETION_INDEX`` of ``shards``), else all scenes. ``threads`` sizes the worker pool once per
     process. ``progress`` prints one line per stage and scene on stderr. The GIL is released while the scenes are made.
@@ -97,6 +99,7 @@ def generate(
         spp=spp,
         noise_threshold=noise_threshold,
         denoised=denoised,
+        compact_meshes=compact_meshes,
         shard=shard,
         shards=shards,
         threads=threads,

@@ -23,6 +23,7 @@ def generate(
     spp: Optional[int] = ...,
     noise_threshold: Optional[float] = ...,
     denoised: Optional[bool] = ...,
+    compact_meshes: Optional[bool] = ...,
     shard: Optional[str] = ...,
     shards: Optional[int] = ...,
     threads: Optional[int] = ...,
