@@ -225,7 +225,24 @@ pub fn resolve_config(
     if let Some(compact) = o.compact_meshes {
         c.outputs.meshes = if compact { "compact" } else { "world" }.into();
     }
-    c.validate()?;
+    // The config itself was checked when read, so what fails now an override set: named as
+    // the option (`spp`: the CLI's --spp, Python's spp=).
+    c.validate().map_err(|e| {
+        let by = |key: &str| match key {
+            "scenes_per_gradation" if o.scenes.is_some() => Some("scenes"),
+            "render.resolution" if o.resolution.is_some() => Some("resolution"),
+            "render.spp" if o.spp.is_some() => Some("spp"),
+            "render.noise_threshold" if o.noise_threshold.is_some() => Some("noise_threshold"),
+            _ => None,
+        };
+        match &e {
+            ConfigError::Value { key, .. } => match by(key) {
+                Some(option) => e.located(&format!("option {option}"), None),
+                None => e,
+            },
+            _ => e,
+        }
+    })?;
     Ok((c, base))
 }
 
