@@ -459,6 +459,8 @@ pub(crate) fn build_fines(
                 final_max_speed: 0.0,
                 relax_max_shift: 0.0,
                 at_rest: true,
+                damped_steps: 0,
+                forced_to_rest: 0,
             },
         )
     } else {

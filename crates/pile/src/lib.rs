@@ -540,6 +540,10 @@ pub fn quat_rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     ]
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// How the physics went (deterministic figures: part of the result, unlike [`Timings`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SettleStats {
@@ -556,6 +560,13 @@ pub struct SettleStats {
     pub relax_max_shift: f64,
     /// Every particle at rest at the end (always true in a returned pile: the cap is an error).
     pub at_rest: bool,
+    /// Steps past the cap in which the last few creeping stones (at most 2% of the pile) were
+    /// damped; 0 for a pile that came to rest by itself (and then not written).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub damped_steps: usize,
+    /// Of those, stones still moving after the damping and frozen where they were.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub forced_to_rest: usize,
 }
 
 /// Wall-clock timings, s. Kept apart from the result so determinism checks can ignore them.

@@ -371,57 +371,64 @@ pub(crate) fn simulate(
         shaken += 1;
     }
     world.gravity = Vector::new(0.0, 0.0, -gk as f32);
-    // Phase 3: settle. A particle that stays put for rest_hold_s (see below) is at rest and
-    // is frozen (made fixed) from then on; the pile is at rest when every
-    // particle is. Freezing is what sleeping does per contact island, done per body: in a
-    // large pile one island would otherwise stay awake as long as any single stone rocks.
-    let mut quiet_of = vec![0usize; handles.len()];
-    let mut frozen = vec![false; handles.len()];
-    let mut n_frozen = 0usize;
-    let mut prev: Vec<(Vector, Rotation)> = handles
-        .iter()
-        .map(|&hd| (world.bodies[hd].translation(), *world.bodies[hd].rotation()))
-        .collect();
+    // Phase 3: settle. A particle that stays put for rest_hold_s (see `Settling::step`) is at
+    // rest and is frozen (made fixed) from then on; the pile is at rest when every particle
+    // is. Freezing is what sleeping does per contact island, done per body: in a large pile
+    // one island would otherwise stay awake as long as any single stone rocks.
+    let mut settling = Settling {
+        quiet_of: vec![0; handles.len()],
+        frozen: vec![false; handles.len()],
+        n_frozen: 0,
+        prev: handles
+            .iter()
+            .map(|&hd| (world.bodies[hd].translation(), *world.bodies[hd].rotation()))
+            .collect(),
+        window: s.rest_speed * s.rest_hold_s,
+        hold_steps,
+        kf,
+    };
     let mut speed = max_speed(&world) as f64;
     let mut at_rest = handles.is_empty();
     while step < s.max_steps && !at_rest {
         world.step();
         step += 1;
-        speed = 0.0;
-        for (q, (&hd, &r)) in handles.iter().zip(&radii).enumerate() {
-            if frozen[q] {
-                continue;
-            }
-            let b = &world.bodies[hd];
-            // At rest = has not drifted from where it was rest_hold_s ago by more than
-            // rest_speed x rest_hold_s (translation plus rotation times bounding radius). A
-            // displacement window, not the instantaneous velocity: stones wedged between
-            // fixed ones carry solver bias velocities and contact jitter without going
-            // anywhere.
-            let (t, rot) = (b.translation(), *b.rotation());
-            let (t0, r0) = prev[q];
-            let ang = (r0.inverse() * rot).normalize();
-            let angle = 2.0 * ang.w.abs().min(1.0).acos();
-            let drift = (((t - t0).length() + angle * r) / kf) as f64;
-            let vel = ((b.linvel().length() + b.angvel().length() * r) / kf) as f64;
-            speed = speed.max(vel);
-            if drift <= s.rest_speed * s.rest_hold_s {
-                quiet_of[q] += 1;
-                if quiet_of[q] >= hold_steps {
-                    frozen[q] = true;
-                    n_frozen += 1;
-                }
-            } else {
-                quiet_of[q] = 0;
-                prev[q] = (t, rot);
+        speed = settling.step(&mut world, &handles, &radii);
+        at_rest = settling.n_frozen == handles.len();
+    }
+    // Phase 3b: a few stones still creep at the cap, the rest of the pile long frozen: one
+    // wedged against a wall or a frozen neighbour, jittering under the contact correction and
+    // gravity (a default fi7 scene had one, 15 mm from the wall, moving 0.03 m/s after 40 s).
+    // They are damped hard for a second and then frozen where they are, as a fixed-length
+    // simulation (the Blender pipeline's 250 frames) would leave them; the relaxation below
+    // still separates any overlap. Only piles that would otherwise fail take this path, so
+    // every other pile keeps its poses; a pile with more stragglers is still an error.
+    let mut damped_steps = 0usize;
+    let mut forced = 0usize;
+    let stragglers = handles.len() - settling.n_frozen;
+    if !at_rest && stragglers <= (handles.len() / 50).max(1) {
+        for (q, &hd) in handles.iter().enumerate() {
+            if !settling.frozen[q] {
+                let b = &mut world.bodies[hd];
+                b.set_linear_damping(RELAX_DAMPING);
+                b.set_angular_damping(RELAX_DAMPING);
             }
         }
+        let budget = ((1.0 / dt).ceil() as usize).min(s.max_steps / 4);
+        while damped_steps < budget && !at_rest {
+            world.step();
+            damped_steps += 1;
+            speed = settling.step(&mut world, &handles, &radii);
+            at_rest = settling.n_frozen == handles.len();
+        }
+        step += damped_steps;
         for (q, &hd) in handles.iter().enumerate() {
-            if frozen[q] && !world.bodies[hd].is_fixed() {
+            if !settling.frozen[q] {
+                settling.frozen[q] = true;
+                forced += 1;
                 world.bodies[hd].set_body_type(RigidBodyType::Fixed, true);
             }
         }
-        at_rest = n_frozen == handles.len();
+        at_rest = true;
     }
     if !at_rest {
         return Err(PileError::NotSettled {
@@ -491,8 +498,73 @@ pub(crate) fn simulate(
             final_max_speed: speed,
             relax_max_shift: relax_shift,
             at_rest,
+            damped_steps,
+            forced_to_rest: forced,
         },
     ))
+}
+
+/// Phase 3's record of which stones are at rest.
+struct Settling {
+    /// Consecutive steps each stone stayed within the window.
+    quiet_of: Vec<usize>,
+    /// Stones at rest, made fixed.
+    frozen: Vec<bool>,
+    n_frozen: usize,
+    /// Where each stone was when its quiet spell began.
+    prev: Vec<(Vector, Rotation)>,
+    /// Largest drift of a stone at rest over `hold_steps`, m (rest_speed x rest_hold_s).
+    window: f64,
+    hold_steps: usize,
+    /// Physics units per metre.
+    kf: f32,
+}
+
+impl Settling {
+    /// The bookkeeping after one `world.step()`: freezes the stones that stayed put for
+    /// `hold_steps` and returns the fastest unfrozen one's speed, m/s.
+    fn step(
+        &mut self,
+        world: &mut PhysicsWorld,
+        handles: &[RigidBodyHandle],
+        radii: &[f32],
+    ) -> f64 {
+        let mut speed = 0.0f64;
+        for (q, (&hd, &r)) in handles.iter().zip(radii).enumerate() {
+            if self.frozen[q] {
+                continue;
+            }
+            let b = &world.bodies[hd];
+            // At rest = has not drifted from where it was rest_hold_s ago by more than
+            // rest_speed x rest_hold_s (translation plus rotation times bounding radius). A
+            // displacement window, not the instantaneous velocity: stones wedged between
+            // fixed ones carry solver bias velocities and contact jitter without going
+            // anywhere.
+            let (t, rot) = (b.translation(), *b.rotation());
+            let (t0, r0) = self.prev[q];
+            let ang = (r0.inverse() * rot).normalize();
+            let angle = 2.0 * ang.w.abs().min(1.0).acos();
+            let drift = (((t - t0).length() + angle * r) / self.kf) as f64;
+            let vel = ((b.linvel().length() + b.angvel().length() * r) / self.kf) as f64;
+            speed = speed.max(vel);
+            if drift <= self.window {
+                self.quiet_of[q] += 1;
+                if self.quiet_of[q] >= self.hold_steps {
+                    self.frozen[q] = true;
+                    self.n_frozen += 1;
+                }
+            } else {
+                self.quiet_of[q] = 0;
+                self.prev[q] = (t, rot);
+            }
+        }
+        for (q, &hd) in handles.iter().enumerate() {
+            if self.frozen[q] && !world.bodies[hd].is_fixed() {
+                world.bodies[hd].set_body_type(RigidBodyType::Fixed, true);
+            }
+        }
+        speed
+    }
 }
 
 fn pose(b: &BodyInit, k: f64) -> Pose {

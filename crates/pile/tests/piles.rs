@@ -402,3 +402,32 @@ fn realised_fouling_index_is_within_a_tenth_of_the_target() {
         );
     }
 }
+
+#[test]
+fn a_stone_still_jittering_at_the_cap_is_frozen_and_the_pile_kept() {
+    // Scene 14 of seed 1 at fi7 (the default dataset's 15th fi7 scene): after 40 s simulated
+    // one stone wedged against the wall still moved at 0.03 m/s and the run failed.
+    let mut spec = SceneSpec::new(preset("fi7").expect("preset"), Layout::Dense, 1);
+    spec.scene = 14;
+    let s = build_scene(&LIB, &spec).unwrap_or_else(|e| panic!("{e}"));
+    let st = s.pile.coarse_settle;
+    assert!(st.at_rest);
+    assert!(
+        st.forced_to_rest >= 1 && st.forced_to_rest <= s.pile.particles.len() / 50,
+        "{st:?}"
+    );
+    assert!(st.damped_steps > 0, "{st:?}");
+    // Frozen where they were: no stone leaves the box or sinks into another.
+    let c = s.pile.container;
+    for p in &s.pile.particles {
+        for v in p.world_mesh(&LIB).vertices {
+            assert!(
+                v[0].abs() <= c.width / 2.0 + 0.001 && v[1].abs() <= c.depth / 2.0 + 0.001,
+                "particle {} at {v:?}",
+                p.id
+            );
+        }
+    }
+    let pen = max_penetration(&LIB, &s.pile.particles).expect("closed meshes");
+    assert!(pen.depth <= 0.001, "{:.2} mm", pen.depth * 1e3);
+}
