@@ -306,7 +306,12 @@ fn a_negative_threshold_and_a_half_given_scheduler_shard_are_named() {
     // A negative number is a value to check, not an unknown flag.
     fails(
         bin().args(["generate", "--noise-threshold", "-1", "--out", s(&out)]),
-        &["option noise_threshold", "render.noise_threshold", "-1", "positive"],
+        &[
+            "option noise_threshold",
+            "render.noise_threshold",
+            "-1",
+            "positive",
+        ],
     );
     fails(
         bin()

@@ -481,7 +481,7 @@ fn yolo_labels_read_back_to_the_mask_contours_within_a_pixel() {
             (x < 12 && y > 55) || (x > 20 && x < 24 && y > 62)
         }),
     ];
-    let anns: Vec<Value> = shapes
+    let mut anns: Vec<Value> = shapes
         .iter()
         .enumerate()
         .map(|(i, r)| {
@@ -489,6 +489,10 @@ fn yolo_labels_read_back_to_the_mask_contours_within_a_pixel() {
             "area": r.area() as f64, "bbox": r.bbox(), "iscrowd": 0})
         })
         .collect();
+    // A crowd region marks an area to ignore, not an object: it gets no label line.
+    let crowd = &shapes[0];
+    anns.push(json!({"id": 9, "image_id": 3, "category_id": 1, "segmentation": {"size": [h, w], "counts": crowd.to_string_counts()},
+        "area": crowd.area() as f64, "bbox": crowd.bbox(), "iscrowd": 1}));
     let coco = dir.path().join("c.json");
     std::fs::write(
         &coco,

@@ -150,6 +150,9 @@ pub struct YoloSummary {
     pub images_copied: usize,
     /// Images whose file was not found (labels are still written).
     pub images_missing: Vec<String>,
+    /// Crowd regions (`iscrowd` 1) left out: they mark areas to ignore, not objects, and YOLO
+    /// labels have no way to say so (Ultralytics' own COCO converter skips them too).
+    pub crowd_skipped: usize,
 }
 
 /// The label-file stem of an image: its id and file stem, so images from different scene
@@ -196,6 +199,10 @@ pub fn to_yolo(ds: &Dataset, in_dir: &Path, out: &Path) -> Result<YoloSummary, C
                     ),
                 ));
             };
+            if a.iscrowd != 0 {
+                sum.crowd_skipped += 1;
+                continue;
+            }
             let Some(seg) = &a.segmentation else { continue };
             let rle = seg.to_rle(img.width, img.height).map_err(|e| {
                 CocoError::invalid(in_dir, format!("annotation {ai} (id {}): {e}", a.id))

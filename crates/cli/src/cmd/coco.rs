@@ -213,6 +213,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 s.instances,
                 s.images_copied
             );
+            if s.crowd_skipped > 0 {
+                eprintln!(
+                    "{} crowd regions (iscrowd 1) left out: YOLO labels have no ignore regions",
+                    s.crowd_skipped
+                );
+            }
             if !s.images_missing.is_empty() {
                 eprintln!(
                     "warning: {} image files not found, e.g. {}",
