@@ -65,6 +65,46 @@ fn morph_table_lists_every_file_with_its_metrics() {
     );
 }
 
+#[test]
+fn a_scan_in_metres_keeps_its_digits_and_one_read_in_the_wrong_unit_is_flagged() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("b1_m.obj");
+    let text: String = std::fs::read_to_string(scan("Ballast_1.obj"))
+        .unwrap()
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(v) => {
+                let p: Vec<f64> = v.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                format!("v {} {} {}\n", p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3)
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(&m, text).unwrap();
+    let out = bin()
+        .args(["morph", "--unit", "m"])
+        .arg(&m)
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&out.stdout);
+    // Five significant digits of a 26,598 mm^3 stone's volume and 37.035 mm d_eq, in metres.
+    assert!(
+        table.contains("0.000026598") && table.contains("0.037035"),
+        "{table}"
+    );
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = bin().arg("morph").arg(&m).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && err.contains("warning") && err.contains("--unit"),
+        "{err}"
+    );
+}
+
 fn refused(name: &str, content: &[u8], expect: &str) {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join(name);

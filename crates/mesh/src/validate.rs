@@ -48,6 +48,10 @@ pub enum Problem {
     /// The closed surface encloses no volume.
     #[error("the mesh encloses no volume")]
     ZeroVolume,
+    /// More than one closed surface: a stray fragment beside the particle, or a cavity's
+    /// inner shell. Their volumes, axes and hull would be of no one particle.
+    #[error("the mesh is {0} separate closed surfaces (a stray fragment, or a cavity's inner shell); a particle is one")]
+    Pieces(u32),
 }
 
 /// What [`repair`] changed.
@@ -279,6 +283,9 @@ fn orient(mesh: &mut TriMesh) -> Result<usize, Problem> {
         }
         n_components += 1;
     }
+    if n_components > 1 {
+        return Err(Problem::Pieces(n_components));
+    }
     // Signed volume per component, about the mesh's first vertex.
     let o = mesh.vertices[0];
     let mut vol = vec![0.0; n_components as usize];
@@ -330,6 +337,32 @@ pub(crate) mod tests {
             out.triangles.push([base, base + 1, base + 2]);
         }
         out
+    }
+
+    /// `a` and `b` as one mesh (b's vertices moved by `shift`, scaled by `scale` about 0.5).
+    fn two(shift: f64, scale: f64) -> TriMesh {
+        let (a, b) = (cube(), cube());
+        let mut v = a.vertices.clone();
+        let n = v.len() as u32;
+        v.extend(
+            b.vertices
+                .iter()
+                .map(|p| p.map(|x| 0.5 + (x - 0.5) * scale + shift)),
+        );
+        let mut t = a.triangles.clone();
+        t.extend(b.triangles.iter().map(|f| f.map(|i| i + n)));
+        TriMesh::new(v, t)
+    }
+
+    #[test]
+    fn a_fragment_beside_the_particle_or_a_cavity_inside_it_is_refused() {
+        // A stray piece 2 units away, and an inner shell (a void), each a second surface.
+        for m in [two(2.0, 1.0), two(0.0, 0.5)] {
+            assert_eq!(repair(&m).unwrap_err(), Problem::Pieces(2));
+        }
+        assert!(Problem::Pieces(2)
+            .to_string()
+            .contains("2 separate closed surfaces"));
     }
 
     #[test]

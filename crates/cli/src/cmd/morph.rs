@@ -20,14 +20,34 @@ pub struct Args {
     unit: Unit,
 }
 
+/// `x` with `decimals` places, or more where that would leave under five significant digits
+/// (a volume in m^3 is ~1e-5).
+fn fixed(x: f64, decimals: usize) -> String {
+    let needed = if x != 0.0 && x.is_finite() {
+        (4 - x.abs().log10().floor() as i64).max(0) as usize
+    } else {
+        0
+    };
+    format!("{x:.*}", decimals.max(needed))
+}
+
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::with_capacity(args.files.len());
     for f in &args.files {
         let mesh = ballast_mesh::load(f, args.unit)?;
-        let m = Morphology::of(&mesh)
-            .with_context(|| format!("{}: morphology", f.display()))?
-            .scaled(1.0 / args.unit.metres());
+        let m = Morphology::of(&mesh).with_context(|| format!("{}: morphology", f.display()))?;
+        // Ballast and its fines are 0.075-100 mm: a stone far outside that was most likely
+        // read in the wrong unit (a file in metres read as millimetres is 1000x too small).
+        if !(1e-4..=1.0).contains(&m.d_eq) {
+            eprintln!(
+                "warning: {}: d_eq {:.4} mm read as {u}; is the file in another unit (--unit)?",
+                f.display(),
+                m.d_eq * 1e3,
+                u = args.unit
+            );
+        }
+        let m = m.scaled(1.0 / args.unit.metres());
         rows.push((f, mesh.triangles.len(), m));
     }
     let u = args.unit;
@@ -66,8 +86,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         outln!(
-            "{:<24} {:>12.6} {:>11.6} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>6.3} {:>6.4} {:>6.4} {:>6.4}",
-            name, m.volume, m.area, m.d_eq, m.a, m.b, m.c, m.fer, m.sphericity, m.angularity, m.convexity
+            "{:<24} {:>12} {:>11} {:>8} {:>8} {:>8} {:>8} {:>6.3} {:>6.4} {:>6.4} {:>6.4}",
+            name,
+            fixed(m.volume, 6),
+            fixed(m.area, 6),
+            fixed(m.d_eq, 4),
+            fixed(m.a, 4),
+            fixed(m.b, 4),
+            fixed(m.c, 4),
+            m.fer,
+            m.sphericity,
+            m.angularity,
+            m.convexity
         )?;
     }
     outln!("lengths in {u}; a <= b <= c: Feret box on the convex hull's principal axes")?;
