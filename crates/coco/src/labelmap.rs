@@ -2,7 +2,9 @@
 //! back.
 //!
 //! Accepted encodings: 8- and 16-bit grey PNG or TIFF (the value is the instance id), 32-bit
-//! grey TIFF (unsigned integer samples), and 8-bit RGB / RGBA PNG or TIFF, where the id is
+//! grey TIFF (unsigned integer samples, or signed ones that are not negative: what numpy's
+//! int32 arrays save as), palette PNG (the index is the id, as in PASCAL VOC's object maps;
+//! the palette's colours are not read), and 8-bit RGB / RGBA PNG or TIFF, where the id is
 //! R + 256 G + 65536 B (alpha ignored; 32 bits per pixel for RGBA).
 
 // A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
@@ -39,6 +41,15 @@ pub fn read_label_map(path: &Path) -> Result<LabelMap, CocoError> {
     let file_len = std::fs::metadata(path)
         .map_err(|e| CocoError::io(path, e))?
         .len();
+    let is_png = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if is_png {
+        if let Some(map) = read_png_indices(path, file_len).map_err(err)? {
+            return Ok(map);
+        }
+    }
     let decoded = image::ImageReader::open(path)
         .map_err(|e| CocoError::io(path, e))
         .and_then(|r| r.into_decoder().map_err(|e| err(e.to_string())))
@@ -110,6 +121,51 @@ fn rgb_id(r: u8, g: u8, b: u8) -> u32 {
     r as u32 | (g as u32) << 8 | (b as u32) << 16
 }
 
+/// A palette PNG's indices, or `None` for any other PNG. `image` applies the palette, which
+/// would make every index a colour and index 0 (the background) an instance; the `png` crate
+/// (already under `image`) gives the indices themselves.
+fn read_png_indices(path: &Path, file_len: u64) -> Result<Option<LabelMap>, String> {
+    let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let mut dec = png::Decoder::new(std::io::BufReader::new(f));
+    let info = dec.read_header_info().map_err(|e| e.to_string())?;
+    if info.color_type != png::ColorType::Indexed {
+        return Ok(None);
+    }
+    let (w, h, bits) = (info.width, info.height, info.bit_depth as usize);
+    check_claim(w, h, file_len)?;
+    dec.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = dec.read_info().map_err(|e| e.to_string())?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| format!("{w} x {h} pixels do not fit in memory"))?;
+    let mut buf = vec![0u8; size];
+    let out = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
+    if out.line_size == 0 || !matches!(bits, 1 | 2 | 4 | 8) {
+        return Err(format!(
+            "palette PNG of {bits}-bit indices and {} bytes a row",
+            out.line_size
+        ));
+    }
+    let mask = ((1u16 << bits) - 1) as u8;
+    let mut ids = Vec::with_capacity(w as usize * h as usize);
+    for row in buf.chunks(out.line_size).take(h as usize) {
+        for x in 0..w as usize {
+            let bit = x * bits;
+            let byte = *row
+                .get(bit / 8)
+                .ok_or_else(|| format!("row of {} bytes is short", row.len()))?;
+            ids.push(((byte >> (8 - bits - bit % 8)) & mask) as u32);
+        }
+    }
+    if ids.len() != w as usize * h as usize {
+        return Err(format!(
+            "{} indices decoded for {w} x {h} pixels",
+            ids.len()
+        ));
+    }
+    Ok(Some(LabelMap { w, h, ids }))
+}
+
 /// image 0.25 rejects 32-bit grey TIFFs, so those go through the `tiff` crate directly.
 fn read_tiff_u32(path: &Path) -> Result<LabelMap, String> {
     let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
@@ -130,7 +186,25 @@ fn read_tiff_u32(path: &Path) -> Result<LabelMap, String> {
             "{} samples decoded for {w} x {h} pixels (more than one sample per pixel?)",
             ids.len()
         )),
-        _ => Err("32-bit samples that are not unsigned integers".into()),
+        // numpy's int32 label arrays save as signed samples; ids are never negative.
+        tiff::decoder::DecodingResult::I32(v) if v.len() as u64 == w as u64 * h as u64 => {
+            let ids = v
+                .iter()
+                .enumerate()
+                .map(|(k, &id)| {
+                    u32::try_from(id).map_err(|_| {
+                        let k = k as u64;
+                        format!(
+                            "pixel ({}, {}) holds {id}: an instance id cannot be negative",
+                            k % w as u64,
+                            k / w as u64
+                        )
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            Ok(LabelMap { w, h, ids })
+        }
+        _ => Err("32-bit samples that are not integers".into()),
     }
 }
 
@@ -318,5 +392,63 @@ mod tests {
             }
         }
         assert_eq!(back, ids);
+    }
+
+    #[test]
+    #[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+    fn palette_pngs_give_their_indices_and_signed_tiffs_their_values() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (13u32, 5u32);
+        // Indices 0..=255 at 8 bits, and 0..=3 at 2 bits (four pixels to a byte, rows padded).
+        for (bits, depth, top) in [
+            (8u32, png::BitDepth::Eight, 256u32),
+            (2, png::BitDepth::Two, 4),
+        ] {
+            let ids: Vec<u32> = (0..w * h).map(|i| (i * 37 + 11) % top).collect();
+            let mut rows = Vec::new();
+            for y in 0..h {
+                let mut row = vec![0u8; (w * bits).div_ceil(8) as usize];
+                for x in 0..w {
+                    let bit = (x * bits) as usize;
+                    row[bit / 8] |=
+                        (ids[(y * w + x) as usize] as u8) << (8 - bits as usize - bit % 8);
+                }
+                rows.extend(row);
+            }
+            let path = dir.path().join(format!("p{bits}.png"));
+            let mut enc = png::Encoder::new(
+                std::io::BufWriter::new(std::fs::File::create(&path).unwrap()),
+                w,
+                h,
+            );
+            enc.set_color(png::ColorType::Indexed);
+            enc.set_depth(depth);
+            // Index 0 is a colour in the palette, not black: the map must not read colours.
+            enc.set_palette(
+                (0..top * 3)
+                    .map(|k| (k * 89 + 200) as u8)
+                    .collect::<Vec<u8>>(),
+            );
+            enc.write_header().unwrap().write_image_data(&rows).unwrap();
+            let map = read_label_map(&path).unwrap();
+            assert_eq!((map.w, map.h), (w, h));
+            assert_eq!(map.ids, ids, "{bits}-bit palette");
+        }
+        let ids: Vec<i32> = (0..(w * h) as i32).map(|i| (i % 3) * 1_000_000).collect();
+        let path = dir.path().join("s.tif");
+        let mut enc =
+            tiff::encoder::TiffEncoder::new(std::fs::File::create(&path).unwrap()).unwrap();
+        enc.write_image::<tiff::encoder::colortype::GrayI32>(w, h, &ids)
+            .unwrap();
+        let map = read_label_map(&path).unwrap();
+        assert_eq!(map.ids, ids.iter().map(|&i| i as u32).collect::<Vec<_>>());
+        let mut neg = ids.clone();
+        neg[w as usize + 2] = -4;
+        let mut enc =
+            tiff::encoder::TiffEncoder::new(std::fs::File::create(&path).unwrap()).unwrap();
+        enc.write_image::<tiff::encoder::colortype::GrayI32>(w, h, &neg)
+            .unwrap();
+        let e = read_label_map(&path).unwrap_err().to_string();
+        assert!(e.contains("pixel (2, 1) holds -4"), "{e}");
     }
 }

@@ -35,8 +35,9 @@ enum Action {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Convert instance label maps (8/16-bit grey PNG or TIFF, 32-bit grey TIFF, RGB(A) PNG
-    /// with id = R + 256 G + 65536 B) in a folder to COCO: each non-zero value one instance.
+    /// Convert instance label maps (8/16-bit grey PNG or TIFF, 32-bit grey TIFF, palette PNG
+    /// by index, RGB(A) PNG with id = R + 256 G + 65536 B) in a folder to COCO: each non-zero
+    /// value one instance.
     FromMasks {
         /// Folder of label-map images.
         dir: PathBuf,
