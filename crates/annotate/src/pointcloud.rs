@@ -325,59 +325,20 @@ mod tests {
             );
             let _ = v;
         }
-        let fused = fuse(
-            &[ViewPasses {
-                camera: &cam,
-                depth: &depth,
-                ids: &ids,
-                rgb: &rgb,
-            }],
-            100,
-            7,
-            None,
-        )
-        .unwrap();
+        let view = [ViewPasses {
+            camera: &cam,
+            depth: &depth,
+            ids: &ids,
+            rgb: &rgb,
+        }];
+        let fused = fuse(&view, 100, 7, None).unwrap();
         assert_eq!(fused.len(), 100);
-        let again = fuse(
-            &[ViewPasses {
-                camera: &cam,
-                depth: &depth,
-                ids: &ids,
-                rgb: &rgb,
-            }],
-            100,
-            7,
-            None,
-        )
-        .unwrap();
-        assert_eq!(fused, again);
+        assert_eq!(fused, fuse(&view, 100, 7, None).unwrap());
         // A footprint keeps the points over it only.
-        let all = fuse(
-            &[ViewPasses {
-                camera: &cam,
-                depth: &depth,
-                ids: &ids,
-                rgb: &rgb,
-            }],
-            usize::MAX,
-            7,
-            None,
-        )
-        .unwrap();
+        let all = fuse(&view, usize::MAX, 7, None).unwrap();
         let half = [0.25f32, 0.1];
         let over = |p: &&Point| p.xyz[0].abs() <= half[0] && p.xyz[1].abs() <= half[1];
-        let cropped = fuse(
-            &[ViewPasses {
-                camera: &cam,
-                depth: &depth,
-                ids: &ids,
-                rgb: &rgb,
-            }],
-            usize::MAX,
-            7,
-            Some(half),
-        )
-        .unwrap();
+        let cropped = fuse(&view, usize::MAX, 7, Some(half)).unwrap();
         let want: Vec<&Point> = all.iter().filter(over).collect();
         assert!(!want.is_empty() && want.len() < all.len());
         assert_eq!(cropped.iter().collect::<Vec<_>>(), want);
