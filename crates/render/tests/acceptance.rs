@@ -390,7 +390,7 @@ fn the_depth_pass_does_not_see_through_the_seams_of_a_stone() {
     let cam = Camera::top_down_orthographic(&scene.container, 1200, 1200, 1.5);
     let pass = ballast_render::passes::render_passes(&prepared, &cam);
     let acc = prepared.accel();
-    let (mut seams, mut stones) = (0, 0);
+    let (mut back, mut seams, mut stones) = (0, 0, 0);
     for y in 0..cam.height {
         for x in 0..cam.width {
             let (ray, _) = cam.generate_ray(x as f64, y as f64);
@@ -406,23 +406,34 @@ fn the_depth_pass_does_not_see_through_the_seams_of_a_stone() {
             let [a, b, c] = acc.triangle(hit.instance, hit.triangle);
             let depth = cam.depth_of(ray.origin + ray.dir * hit.t) as f32;
             if inst.dir_to_world((b - a).cross(c - a)).dot(ray.dir) > 0.0 {
-                // Through a seam: the pass holds the stone's near side instead.
-                seams += 1;
-                assert_eq!(pass.instance[k], inst.particle_id, "pixel ({x}, {y})");
+                // A back face first: through a seam (the near side is centimetres nearer),
+                // or grazing a silhouette (about as near). The retry is never deeper.
+                back += 1;
                 assert!(
-                    pass.depth[k] < depth - 1e-4,
-                    "pixel ({x}, {y}): pass depth {} against the far side's {depth}",
+                    pass.depth[k] <= depth + 1e-5,
+                    "pixel ({x}, {y}): pass depth {} behind the centre ray's {depth}",
                     pass.depth[k]
                 );
+                if pass.depth[k] < depth - 1e-4 {
+                    seams += 1;
+                    assert_eq!(pass.instance[k], inst.particle_id, "pixel ({x}, {y})");
+                }
             } else {
                 assert_eq!(pass.depth[k], depth, "pixel ({x}, {y})");
             }
         }
     }
-    eprintln!("{seams} of {stones} stone pixels' centre rays went through a seam");
-    assert!(stones > 400_000, "{stones} stone pixels");
-    assert!(
-        seams > 0,
-        "no centre ray met a seam: the test shows nothing"
+    eprintln!(
+        "{}: {back} of {stones} stone pixels' centre rays met a back face first, {seams} through a seam",
+        prepared.backend().name()
     );
+    assert!(stones > 400_000, "{stones} stone pixels");
+    // obvhs's f32 test is not watertight (Embree's nearly is): the default build must show
+    // the case the retry is for.
+    if prepared.backend() == ballast_render::accel::Backend::Obvhs {
+        assert!(
+            seams > 0,
+            "no centre ray met a seam: the test shows nothing"
+        );
+    }
 }
