@@ -203,14 +203,9 @@ pub fn lightings_for(
             (specs, photos)
         }));
     };
-    let specs = LightingSpec::parse_list(names).map_err(|e| e.to_string())?;
-    let parsed: Vec<LightingName> = names
-        .split(',')
-        .map(str::trim)
-        .filter(|x| !x.is_empty())
-        .map(|n| LightingName::parse(n).map_err(|e| e.to_string()))
-        .collect::<Result<_, _>>()?;
+    let parsed = LightingName::parse_list(names).map_err(|e| e.to_string())?;
     let Some((own_specs, own_photos)) = own else {
+        let specs: Vec<LightingSpec> = parsed.iter().map(LightingName::default_spec).collect();
         let photos = vec![Photo::default(); specs.len()];
         return Ok((specs, photos));
     };
@@ -221,7 +216,7 @@ pub fn lightings_for(
         .map(|(l, p)| (l, p, false))
         .collect();
     let mut out = (Vec::new(), Vec::new());
-    for (name, fixed) in parsed.iter().zip(specs) {
+    for name in &parsed {
         let matches = |spec: &LightingSpec| match (name, spec) {
             (LightingName::Sun { at: None }, LightingSpec::Sun { .. }) => true,
             (LightingName::Shade, LightingSpec::Shade { .. }) => true,
@@ -237,7 +232,7 @@ pub fn lightings_for(
                 out.1.push(p.clone());
             }
             None => {
-                out.0.push(fixed);
+                out.0.push(name.default_spec());
                 out.1.push(Photo::default());
             }
         }

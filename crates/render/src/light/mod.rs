@@ -99,16 +99,10 @@ impl LightingSpec {
     /// Parses a comma-separated list of [`LightingName`]s, each with its fixed defaults
     /// ([`LightingName::default_spec`]).
     pub fn parse_list(s: &str) -> Result<Vec<Self>> {
-        let out = s
-            .split(',')
-            .map(str::trim)
-            .filter(|x| !x.is_empty())
-            .map(|item| LightingName::parse(item).map(|n| n.default_spec()))
-            .collect::<Result<Vec<_>>>()?;
-        if out.is_empty() {
-            return Err(RenderError::InvalidSetting("empty lighting list".into()));
-        }
-        Ok(out)
+        Ok(LightingName::parse_list(s)?
+            .iter()
+            .map(LightingName::default_spec)
+            .collect())
     }
 }
 
@@ -179,6 +173,20 @@ impl LightingName {
                 "unknown lighting '{item}' (expected sun, sun:EL:AZ, overcast, shade, uniform or hdr:FILE)"
             )))
         }
+    }
+
+    /// Parses a comma-separated list of names; an empty list is an error.
+    pub fn parse_list(s: &str) -> Result<Vec<Self>> {
+        let out = s
+            .split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .map(LightingName::parse)
+            .collect::<Result<Vec<_>>>()?;
+        if out.is_empty() {
+            return Err(RenderError::InvalidSetting("empty lighting list".into()));
+        }
+        Ok(out)
     }
 
     /// The lighting with fixed defaults for what the name leaves open: the sun of
