@@ -562,3 +562,47 @@ fn stats_counts_instances_and_sizes() {
     let e = run_err(&["coco", "stats", s(&dir.path().join("none.json"))]);
     assert!(e.contains("none.json"), "{e}");
 }
+
+#[test]
+fn from_masks_leaves_ignored_values_out_and_names_a_broken_map_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let maps = dir.path().join("maps");
+    std::fs::create_dir_all(&maps).unwrap();
+    let (w, h) = (40u32, 30u32);
+    // Two objects, and a VOC-style 255 border around the first.
+    let ids: Vec<u8> = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            match (x, y) {
+                (5..=14, 5..=14) => 3,
+                (4..=15, 4..=15) => 255,
+                (25..=34, 10..=20) => 7,
+                _ => 0,
+            }
+        })
+        .collect();
+    image::GrayImage::from_raw(w, h, ids.clone())
+        .unwrap()
+        .save(maps.join("a.png"))
+        .unwrap();
+    let labels = |extra: &[&str]| {
+        let out = dir.path().join("coco.json");
+        let mut args = vec!["coco", "from-masks", s(&maps), "--out", s(&out)];
+        args.extend_from_slice(extra);
+        run_ok(&args);
+        Dataset::load(&out)
+            .unwrap()
+            .annotations
+            .iter()
+            .map(|a| (a.extra["label"].as_u64().unwrap(), a.area.unwrap() as u64))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(labels(&[]), [(3, 100), (7, 110), (255, 44)]);
+    assert_eq!(labels(&["--ignore", "255"]), [(3, 100), (7, 110)]);
+    assert_eq!(labels(&["--ignore", "255", "--ignore", "7"]), [(3, 100)]);
+
+    std::fs::write(maps.join("b.tif"), b"II*\0 not a tiff at all").unwrap();
+    let e = run_err(&["coco", "from-masks", s(&maps), "--out", "x.json"]);
+    let path = maps.join("b.tif");
+    assert_eq!(e.matches(s(&path)).count(), 1, "{e}");
+}

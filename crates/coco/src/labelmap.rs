@@ -50,13 +50,15 @@ pub fn read_label_map(path: &Path) -> Result<LabelMap, CocoError> {
             return Ok(map);
         }
     }
+    // Errors below are the decoder's own words; `err` adds the path once.
     let decoded = image::ImageReader::open(path)
-        .map_err(|e| CocoError::io(path, e))
-        .and_then(|r| r.into_decoder().map_err(|e| err(e.to_string())))
+        .map_err(|e| CocoError::io(path, e))?
+        .into_decoder()
+        .map_err(|e| e.to_string())
         .and_then(|d| {
             let (w, h) = d.dimensions();
-            check_claim(w, h, file_len).map_err(err)?;
-            image::DynamicImage::from_decoder(d).map_err(|e| err(e.to_string()))
+            check_claim(w, h, file_len)?;
+            image::DynamicImage::from_decoder(d).map_err(|e| e.to_string())
         });
     match decoded {
         Ok(img) => {
@@ -86,7 +88,7 @@ pub fn read_label_map(path: &Path) -> Result<LabelMap, CocoError> {
             if is_tiff {
                 read_tiff_u32(path).map_err(|e2| err(format!("{e}; as 32-bit grey TIFF: {e2}")))
             } else {
-                Err(err(e.to_string()))
+                Err(err(e))
             }
         }
     }
@@ -259,8 +261,14 @@ impl LabelMap {
 
 /// Converts every label map in `dir` (`.png`, `.tif`, `.tiff`, sorted by name) into a COCO
 /// dataset with one category `category`; each annotation keeps its map value as `label`.
-/// `file_name`s are relative to `out_dir`.
-pub fn from_label_maps(dir: &Path, out_dir: &Path, category: &str) -> Result<Dataset, CocoError> {
+/// Values in `ignore` are background, as 0 is: PASCAL VOC's object maps, for one, mark
+/// uncertain boundaries with 255, which is no object. `file_name`s are relative to `out_dir`.
+pub fn from_label_maps(
+    dir: &Path,
+    out_dir: &Path,
+    category: &str,
+    ignore: &[u32],
+) -> Result<Dataset, CocoError> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| CocoError::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -289,7 +297,12 @@ pub fn from_label_maps(dir: &Path, out_dir: &Path, category: &str) -> Result<Dat
         ..Dataset::default()
     };
     for (i, f) in files.iter().enumerate() {
-        let map = read_label_map(f)?;
+        let mut map = read_label_map(f)?;
+        if !ignore.is_empty() {
+            for v in map.ids.iter_mut().filter(|v| ignore.contains(v)) {
+                *v = 0;
+            }
+        }
         let image_id = i as u64 + 1;
         ds.images.push(Image {
             id: image_id,

@@ -44,6 +44,10 @@ enum Action {
         /// Category name of all instances.
         #[arg(long, default_value = "ballast")]
         category: String,
+        /// A value that is no instance, as 0 is (repeatable; PASCAL VOC marks uncertain
+        /// boundaries with 255).
+        #[arg(long, value_name = "ID")]
+        ignore: Vec<u32>,
         /// Output COCO file.
         #[arg(long)]
         out: PathBuf,
@@ -140,9 +144,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ds.categories.len()
             );
         }
-        Action::FromMasks { dir, category, out } => {
-            let ds = ballast_coco::labelmap::from_label_maps(&dir, &dir_of(&out), &category)
-                .context("converting label maps")?;
+        Action::FromMasks {
+            dir,
+            category,
+            ignore,
+            out,
+        } => {
+            let ds =
+                ballast_coco::labelmap::from_label_maps(&dir, &dir_of(&out), &category, &ignore)
+                    .context("converting label maps")?;
             save(&ds, &out)?;
             eprintln!(
                 "{}: {} images, {} instances",
