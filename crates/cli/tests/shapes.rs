@@ -105,6 +105,23 @@ fn shapes_import_normalises_scans_into_a_library() {
     assert!((s["morphology"]["sphericity"].as_f64().unwrap() - 0.8308).abs() < 0.001);
     assert!(out.join("meshes/Ballast_41.ply").is_file());
     assert!(s["hull_triangles"].as_u64().unwrap() <= 100);
+    assert!(
+        st.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    // The same millimetre scan said to be in metres is a 42 m stone: imported, with a warning.
+    let st = bin()
+        .args(["shapes", "import", "--unit", "m", "--out"])
+        .arg(dir.path().join("in_m"))
+        .arg(scans().join("Ballast_41.obj"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(
+        st.status.success() && err.contains("Ballast_41.obj") && err.contains("--unit"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -29,6 +29,19 @@ impl Unit {
     }
 }
 
+/// A warning for a stone whose size suggests its file was read in the wrong unit, or `None`.
+/// Ballast and its fines are 0.075-100 mm, so a volume-equivalent diameter `d_eq_m` (metres,
+/// as read in `unit`) outside 0.1 mm-1 m most likely comes from a file in another unit: a scan
+/// in metres read as millimetres is 1000x too small.
+pub fn unit_doubt(d_eq_m: f64, unit: Unit) -> Option<String> {
+    (!(1e-4..=1.0).contains(&d_eq_m)).then(|| {
+        format!(
+            "d_eq {:.4} mm read as {unit}; is the file in another unit (--unit)?",
+            d_eq_m * 1e3
+        )
+    })
+}
+
 /// The string was not one of `mm`, `cm`, `m`, `in`.
 #[derive(Debug, thiserror::Error)]
 #[error("unknown unit '{0}' (expected mm, cm, m or in)")]
@@ -67,5 +80,17 @@ mod tests {
         assert_eq!("mm".parse::<Unit>().unwrap().metres(), 1e-3);
         assert_eq!("IN".parse::<Unit>().unwrap().metres(), 0.0254);
         assert!("ft".parse::<Unit>().is_err());
+    }
+
+    #[test]
+    fn only_stones_far_outside_ballast_sizes_are_doubted() {
+        assert!(unit_doubt(0.04, Unit::Mm).is_none());
+        assert!(unit_doubt(0.0002, Unit::Mm).is_none());
+        let w = unit_doubt(0.04e-3, Unit::Mm).unwrap();
+        assert!(
+            w.contains("0.0400 mm read as mm") && w.contains("--unit"),
+            "{w}"
+        );
+        assert!(unit_doubt(41.8, Unit::M).is_some());
     }
 }

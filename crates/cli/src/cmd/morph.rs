@@ -37,15 +37,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for f in &args.files {
         let mesh = ballast_mesh::load(f, args.unit)?;
         let m = Morphology::of(&mesh).with_context(|| format!("{}: morphology", f.display()))?;
-        // Ballast and its fines are 0.075-100 mm: a stone far outside that was most likely
-        // read in the wrong unit (a file in metres read as millimetres is 1000x too small).
-        if !(1e-4..=1.0).contains(&m.d_eq) {
-            eprintln!(
-                "warning: {}: d_eq {:.4} mm read as {u}; is the file in another unit (--unit)?",
-                f.display(),
-                m.d_eq * 1e3,
-                u = args.unit
-            );
+        if let Some(w) = ballast_core::units::unit_doubt(m.d_eq, args.unit) {
+            eprintln!("warning: {}: {w}", f.display());
         }
         let m = m.scaled(1.0 / args.unit.metres());
         rows.push((f, mesh.triangles.len(), m));

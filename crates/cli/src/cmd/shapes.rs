@@ -78,6 +78,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } => {
             anyhow::ensure!(hull_faces >= 4, "--hull-faces must be at least 4");
             let (lib, sources) = ballast_shapes::import::import_with(&files, unit, hull_faces)?;
+            for s in &sources {
+                if let Some(w) = ballast_core::units::unit_doubt(s.d_eq_m, s.unit) {
+                    eprintln!("warning: {}: {w}", s.file);
+                }
+            }
             ballast_shapes::library::save_with_sources(&lib, &sources, &out)
                 .with_context(|| format!("writing library to {}", out.display()))?;
             report(&out, &lib.stats())?;
