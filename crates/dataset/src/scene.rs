@@ -148,15 +148,6 @@ fn write_json(path: &Path, v: &impl Serialize) -> Result<(), String> {
     std::fs::write(path, s).map_err(|e| werr(path, e))
 }
 
-/// The world-space mesh of a placed particle.
-pub fn world_mesh(p: &Particle, lib: &Library) -> TriMesh {
-    let m = &lib.shapes[p.shape as usize].mesh;
-    TriMesh {
-        vertices: m.vertices.iter().map(|&v| p.to_world(v)).collect(),
-        triangles: m.triangles.clone(),
-    }
-}
-
 /// Everything a scene's render needs, before any pixel is traced: the recipe, the settled pile,
 /// the renderer's scene, every camera, the lightings (named as their images will be) and the
 /// render settings. [`generate_scene`] renders exactly this; benchmarks and `ballast-synth
@@ -453,7 +444,7 @@ impl<'a> Labelling<'a> {
         Ok(Labelling {
             rule,
             by_id: labelled.iter().map(|p| (p.id, *p)).collect(),
-            world: pile.particles.iter().map(|p| world_mesh(p, lib)).collect(),
+            world: pile.particles.iter().map(|p| p.world_mesh(lib)).collect(),
             bare,
             filter: MaskFilter {
                 min_pixels: config.annotate.min_pixels,
@@ -763,7 +754,7 @@ fn export(
     if config.outputs.meshes == "world" {
         for p in &labelled {
             let path = mdir.join(format!("particle_{:05}.ply", p.id));
-            ballast_mesh::write(&path, &world_mesh(p, lib)).map_err(|e| e.to_string())?;
+            ballast_mesh::write(&path, &p.world_mesh(lib)).map_err(|e| e.to_string())?;
         }
     } else {
         // Compact: each library shape a particle uses, once, in its d_eq = 1 frame; a

@@ -10,7 +10,7 @@ use ballast_annotate::silhouette::silhouette;
 use ballast_coco::Image;
 use ballast_dataset::config::Config;
 use ballast_dataset::saved::{default_lightings_and_seed, load_saved_scene, views_for};
-use ballast_dataset::scene::{generate_scene, world_mesh, CocoFragment, FRAME_IMAGE_ID_BASE};
+use ballast_dataset::scene::{generate_scene, CocoFragment, FRAME_IMAGE_ID_BASE};
 use ballast_pile::Particle;
 use ballast_render::camera::Camera;
 use ballast_render::integrator::PathSettings;
@@ -153,7 +153,7 @@ fn every_frame_is_annotated_from_its_own_pass_and_particles_keep_their_ids() {
             // The particle with this id covers its mask from this frame's camera: its
             // library mesh at its pose, rasterised with the frame camera, contains every
             // mask pixel (pixel-centre rule, as the pass).
-            let wm = world_mesh(&pile[pid], &lib);
+            let wm = pile[pid].world_mesh(&lib);
             let sil = silhouette(cam, &wm.vertices, &wm.triangles);
             let [x0, y0, x1, _] = sil.bounds.expect("visible particle has a silhouette");
             let sw = x1 - x0 + 1;
