@@ -292,6 +292,28 @@ fn read_pointcloud<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, P
     Ok(d)
 }
 
+/// Vertices and faces of a mesh as numpy arrays.
+type MeshArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<u32>>);
+
+/// A mesh file (PLY, OBJ or STL, in metres) as it is stored: `(vertices, faces)`, an `(n, 3)`
+/// float64 and an `(m, 3)` uint32 array.
+#[pyfunction]
+fn read_mesh<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<MeshArrays<'py>> {
+    let m = py
+        .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))
+        .map_err(err)?;
+    let (n, t) = (m.vertices.len(), m.triangles.len());
+    let v: Vec<f64> = m.vertices.into_iter().flatten().collect();
+    let f: Vec<u32> = m.triangles.into_iter().flatten().collect();
+    Ok((
+        PyArray1::from_vec(py, v).reshape([n, 3])?,
+        PyArray1::from_vec(py, f).reshape([t, 3])?,
+    ))
+}
+
 /// The masks of COCO segmentations (a JSON list of RLE or polygon objects) on a `width` x
 /// `height` image, as an `(n, height, width)` uint8 array of 0 / 1.
 #[pyfunction]
@@ -341,6 +363,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_gray16, m)?)?;
     m.add_function(wrap_pyfunction!(read_exr, m)?)?;
     m.add_function(wrap_pyfunction!(read_pointcloud, m)?)?;
+    m.add_function(wrap_pyfunction!(read_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(decode_masks, m)?)?;
     m.add_function(wrap_pyfunction!(image_root, m)?)?;
     Ok(())

@@ -94,6 +94,32 @@ def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     assert raw and all(k.replace(".png", "_denoised.png") in a for k in raw), sorted(a)
 
 
+def test_scene_mesh_is_the_world_mesh_with_world_or_compact_meshes(datasets: Dict[str, Path], work: Path) -> None:
+    """Scene.mesh of a compact dataset assembles each particle from its shape and pose: the
+    world mesh of the same scene generated with world meshes, which is plyfile's reading."""
+    out = work / "compact"
+    ballast_synth.generate(work / "tiny.toml", out=out, compact_meshes=True, threads=2, progress=False)
+    for compact in Dataset(out):
+        world = Dataset(datasets["py"]).scene(compact.id)
+        ids = [int(p["id"]) for p in world.meta["particles"]]
+        assert len(ids) > 10
+        for pid in ids:
+            v, f = world.mesh(pid)
+            ply = plyfile.PlyData.read(str(world.dir / "meshes" / f"particle_{pid:05d}.ply"))
+            want = np.stack([ply["vertex"][k] for k in ("x", "y", "z")], axis=1)
+            assert v.dtype == np.float64 and f.dtype == np.uint32
+            assert np.array_equal(v, want.astype(np.float64))
+            assert np.array_equal(f, np.stack(ply["face"]["vertex_indices"]))
+            cv, cf = compact.mesh(pid)
+            assert not (compact.dir / "meshes" / f"particle_{pid:05d}.ply").exists()
+            assert np.array_equal(cf, f)
+            assert np.abs(cv - v).max() < 1e-9, pid
+    with pytest.raises(BallastError, match="no particle 99999"):
+        compact.mesh(99999)
+    with pytest.raises(BallastError, match="particle_id"):
+        compact.mesh("3")  # type: ignore[arg-type]
+
+
 def test_a_bad_config_raises_naming_key_and_line_and_completed_scenes_stay(
     datasets: Dict[str, Path], work: Path, cli: Path
 ) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional, Union
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -171,6 +171,34 @@ class Scene:
             out[k] = cols["normal"][:, i]
         out["particle_id"] = cols["particle_id"]
         return out
+
+    def mesh(self, particle_id: int) -> Tuple[np.ndarray, np.ndarray]:
+        """The world mesh of a labelled particle (one in the masks or the point cloud) in
+        metres: ``(vertices, faces)``, ``(N, 3)`` float64 and ``(M, 3)`` uint32. A dataset
+        with compact meshes (``outputs.meshes = "compact"``) stores each library shape once;
+        the particle's pose in ``scene.json`` is applied to it here:
+        ``rotation * (scale * v) + translation``, the rotation a unit quaternion ``[x, y, z, w]``."""
+        if not isinstance(particle_id, int) or isinstance(particle_id, bool) or particle_id < 1:
+            raise BallastError(f"scene {self.id}: particle_id={particle_id!r} must be a particle id (an int from 1)")
+        world = self.dir / "meshes" / f"particle_{particle_id:05d}.ply"
+        if world.is_file():
+            return _native.read_mesh(str(world))
+        pose = next((p for p in self.meta["particles"] if p.get("id") == particle_id), None)
+        if pose is None:
+            raise BallastError(f"scene {self.id}: no particle {particle_id} in {self.dir / 'scene.json'}")
+        shape = self.dir / "meshes" / f"shape_{int(pose['shape']):05d}.ply"
+        if not shape.is_file():
+            raise BallastError(
+                f"scene {self.id}: particle {particle_id} has no mesh ({world.name} or {shape.name}): "
+                "only labelled particles have one"
+            )
+        local, faces = _native.read_mesh(str(shape))
+        v = local * float(pose["scale"])
+        q = np.asarray(pose["rotation"], dtype=np.float64)
+        # v' = v + w t + q_vec x t with t = 2 q_vec x v, as Particle::to_world.
+        t = 2.0 * np.cross(q[:3], v)
+        v = v + q[3] * t + np.cross(q[:3], t)
+        return v + np.asarray(pose["translation"], dtype=np.float64), faces
 
     @property
     def camera(self) -> Dict[str, Any]:
