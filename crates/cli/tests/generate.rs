@@ -800,6 +800,23 @@ fn the_paper_layout_gives_its_labelled_small_particles_3d_labels_too() {
             "{id}"
         );
     }
+    // report.html's Table 2 row is dataset.json's: 3D instances with the small particles.
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("dataset.json")).unwrap()).unwrap();
+    let row = &manifest["table2"][0];
+    let coarse = doc["summary"]["particles"].as_u64().unwrap();
+    assert!(row["instances_3d"].as_u64().unwrap() > coarse, "{row}");
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let cells = format!(
+        "<td>{}</td><td>{}</td><td>{}</td>",
+        row["images"],
+        row["instances_2d"],
+        row["mean_points_3d"].as_f64().unwrap().round()
+    );
+    assert!(
+        html.contains(&format!("{cells}<td>{}</td>", row["instances_3d"])),
+        "{row}"
+    );
     // Boxes hold their meshes, a, b, c are their sides, the overlay outlines the annotated
     // masks and the drop count is the unannotated visible particles (tests/python/check_generate.py).
     check_with_python_tools(&out);

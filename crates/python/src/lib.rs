@@ -298,10 +298,7 @@ type MeshArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<u32>>);
 /// A mesh file (PLY, OBJ or STL, in metres) as it is stored: `(vertices, faces)`, an `(n, 3)`
 /// float64 and an `(m, 3)` uint32 array.
 #[pyfunction]
-fn read_mesh<'py>(
-    py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<MeshArrays<'py>> {
+fn read_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<MeshArrays<'py>> {
     let m = py
         .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))
         .map_err(err)?;

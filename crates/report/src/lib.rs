@@ -18,10 +18,12 @@
 //!   - `summary.gradation` | `gradation` (string, **required**): PSD plots group by it;
 //!   - `summary.realised_fi_9_5` | `fi_realised` (number, optional): shown with the target;
 //!   - `summary.points_3d` | `points_3d` (integer, optional): points of the fused cloud;
-//!   - `summary.particles` | `instances_3d` (integer, optional): 3D instances, else the
-//!     length of the `particles` array if present;
-//!   - `summary.images`, `summary.instances_2d` (integers, optional): used when there is no
-//!     COCO file.
+//!   - `summary.instances_3d` | `instances_3d` | `summary.particles` (integer, optional): 3D
+//!     instances (older scenes have only the coarse particles placed), else the length of the
+//!     `particles` array if present;
+//!   - `summary.images`, `summary.instances_2d` (integers, optional): the scene's top-view
+//!     images and their annotations, as `dataset.json`'s Table 2 counts them; without them,
+//!     counted from the COCO file.
 //! - `scenes/<id>/psd.csv` — optional; a header with columns `size_mm` (or `sieve_mm`),
 //!   `target_passing_percent` (or `target_passing_pct`) and `realised_passing_percent` (or
 //!   `realised_passing_pct`), other columns ignored; one row per sieve (mm, percent passing).
@@ -35,7 +37,9 @@
 //! - `scenes/<id>/instance.png` — optional; 16-bit (or 8-bit) visible particle id per pixel,
 //!   0 = none, same size as the RGB: instance outlines are drawn over the thumbnail.
 //! - `coco/annotations.json` — optional COCO file whose images carry `scene` (the scene id,
-//!   string); images and 2D instances per scene are counted from it.
+//!   string); images and 2D instances per scene are counted from it when the summary lacks
+//!   them, leaving out camera-path frames (images with a `frame` field), which Table 2 does
+//!   not count.
 //!
 //! Missing required items are errors naming the file and field; malformed optional files are
 //! errors too (a silently missing plot would hide a generator bug); absent optional files
@@ -224,6 +228,9 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
                 Some(v) if !v.is_null() => v.to_string(),
                 _ => continue,
             };
+            if img.extra.get("frame").is_some_and(|f| !f.is_null()) {
+                continue;
+            }
             m.entry(s.clone()).or_default().0 += 1;
             scene_of.insert(img.id, s);
         }
@@ -283,13 +290,14 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
             }
         };
         let points_3d = opt_u64(&["summary.points_3d", "points_3d"])?;
-        let instances_3d = match opt_u64(&["summary.particles", "instances_3d"])? {
-            Some(n) => Some(n),
-            None => sj
-                .get("particles")
-                .and_then(|p| p.as_array())
-                .map(|a| a.len() as u64),
-        };
+        let instances_3d =
+            match opt_u64(&["summary.instances_3d", "instances_3d", "summary.particles"])? {
+                Some(n) => Some(n),
+                None => sj
+                    .get("particles")
+                    .and_then(|p| p.as_array())
+                    .map(|a| a.len() as u64),
+            };
         let summary_images = opt_u64(&["summary.images"])?;
         let summary_2d = opt_u64(&["summary.instances_2d"])?;
         let fi_realised = get(&["summary.realised_fi_9_5", "fi_realised"]).and_then(|v| v.as_f64());
@@ -355,12 +363,13 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
             }
         }
         let inst = dir.join("instance.png");
-        let (images, instances_2d) = match coco_counts.as_ref() {
-            Some(m) => {
+        let (images, instances_2d) = match (summary_images, summary_2d, coco_counts.as_ref()) {
+            (Some(i), Some(a), _) => (i, Some(a)),
+            (_, _, Some(m)) => {
                 let (i, a) = m.get(&id).copied().unwrap_or((0, 0));
                 (i, Some(a))
             }
-            None => (summary_images.unwrap_or(rgbs.len() as u64), summary_2d),
+            (i, a, None) => (i.unwrap_or(rgbs.len() as u64), a),
         };
         scenes.push(SceneInfo {
             id,

@@ -12,10 +12,11 @@ fn table2_counts_scenes_images_and_instances_per_fi() {
     let t = table2(&ds);
     assert_eq!(t.len(), 2);
     assert_eq!((t[0].fi, t[0].scenes, t[0].images), (7.0, 2, 4));
-    // Scene 0: 2 images x 2 instances, scene 1: 2 x 3.
+    // Scene 0: 2 images x 2 instances, scene 1: 2 x 3; path frames not counted.
     assert_eq!(t[0].instances_2d, Some(10));
     assert_eq!(t[0].mean_points_3d, Some(1500.0));
-    assert_eq!(t[0].instances_3d, Some(21));
+    // The summary's 3D instances (3 x 10 + 3 x 11), not its coarse particles placed.
+    assert_eq!(t[0].instances_3d, Some(63));
     assert_eq!(
         (
             t[1].fi,
@@ -24,7 +25,7 @@ fn table2_counts_scenes_images_and_instances_per_fi() {
             t[1].instances_2d,
             t[1].instances_3d
         ),
-        (23.0, 1, 2, Some(8), Some(12))
+        (23.0, 1, 2, Some(8), Some(36))
     );
 }
 
@@ -48,7 +49,7 @@ fn report_embeds_every_figure_and_writes_them_beside_the_page() {
         html.matches("src=\"data:image/png;base64,").count(),
         r.figures.len()
     );
-    assert!(html.contains("<td>7</td><td>2</td><td>4</td><td>10</td><td>1500</td><td>21</td>"));
+    assert!(html.contains("<td>7</td><td>2</td><td>4</td><td>10</td><td>1500</td><td>63</td>"));
     assert!(!html.contains("\"shape\""));
 }
 
