@@ -122,6 +122,16 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
         ]),
         &["threads 100000", "at most"],
     );
+    fails(
+        bin().args([
+            "generate",
+            "--threads",
+            "0",
+            "--out",
+            s(&dir.path().join("ds")),
+        ]),
+        &["threads 0", "at least one"],
+    );
     assert!(!dir.path().join("ds/scenes").exists());
     let scene = dir.path().join("demo.json");
     fails(

@@ -496,9 +496,14 @@ pub fn check_threads(threads: usize) -> Result<(), GenerateError> {
 /// Sizes the global rayon pool (the work inside scenes) once per process; output does not
 /// depend on it. Fails when the pool was already started with another size.
 pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
+    if threads == 0 {
+        return Err(GenerateError::Other(
+            "threads 0: need at least one thread (leave it out for all cores)".into(),
+        ));
+    }
     check_threads(threads)?;
     rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
+        .num_threads(threads)
         .build_global()
         .map_err(|e| GenerateError::Other(format!("setting the thread count: {e}")))
 }

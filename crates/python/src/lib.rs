@@ -43,22 +43,30 @@ fn run_cli(py: Python<'_>, argv: Vec<OsString>) -> i32 {
 /// The size this process gave the global rayon pool, if it did.
 static POOL_SIZE: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
 
-/// Sizes the global pool on the first call with `threads`; later calls must ask for the same
-/// size (a pool cannot be resized once started).
-fn size_pool(threads: usize) -> Result<(), GenerateError> {
-    let t = threads.max(1);
-    if let Some(&had) = POOL_SIZE.get() {
-        return if had == t {
-            Ok(())
-        } else {
-            Err(GenerateError::Other(format!(
-                "threads={threads}: this process already runs {had} threads (a pool is sized once per process)"
-            )))
-        };
+/// The global pool's size: set on the first call that names `threads`, else rayon's default
+/// (all cores, or `RAYON_NUM_THREADS`). A pool cannot be resized once started, so a later
+/// call must ask for the size it has, or leave `threads` out.
+fn size_pool(threads: Option<usize>) -> Result<usize, GenerateError> {
+    if threads == Some(0) {
+        return Err(GenerateError::Other(
+            "threads=0: need at least one thread (leave it out for all cores)".into(),
+        ));
     }
-    set_threads(t)?;
-    let _ = POOL_SIZE.set(t);
-    Ok(())
+    if let Some(t) = threads {
+        ballast_dataset::generate::check_threads(t)?;
+    }
+    let had = *POOL_SIZE.get_or_init(|| match threads {
+        // Fails only when something else in the process already started the pool.
+        Some(t) if set_threads(t).is_ok() => t,
+        _ => rayon::current_num_threads(),
+    });
+    match threads {
+        Some(t) if t != had => Err(GenerateError::Other(format!(
+            "threads={t}: this process already runs {had} threads (a pool is sized once per process; \
+             leave threads out, or pass threads={had})"
+        ))),
+        _ => Ok(had),
+    }
 }
 
 /// Generates (or resumes) a dataset; returns the run report as JSON.
@@ -120,13 +128,7 @@ fn generate(
     };
     py.detach(|| {
         let mut request = request;
-        request.workers = match threads {
-            Some(t) => {
-                size_pool(t)?;
-                t.max(1)
-            }
-            None => rayon::current_num_threads(),
-        };
+        request.workers = size_pool(threads)?;
         let p: &dyn Progress = if progress { &LogProgress } else { &NoProgress };
         run_generate(&request, p)
     })

@@ -283,6 +283,38 @@ def test_path_frames_are_images_of_their_own_with_their_masks_and_copies(work: P
     assert sum("_denoised_frame" in im["file_name"] for im in den.images) == 6
 
 
+def test_threads_after_a_call_without_them_say_what_the_pool_has(datasets: Dict[str, Path], work: Path) -> None:
+    """A process's pool is sized once: by the first call's ``threads``, else to all cores. A
+    later call with another size gets an error that names the size it can pass, and that size
+    works; ``threads=0`` is refused, as ``--threads 0`` is."""
+    out = work / "threads"
+    shutil.copytree(datasets["py"], out)
+    script = f"""
+import re, ballast_synth as bs
+cfg, out = {str(work / "tiny.toml")!r}, {str(out)!r}
+bs.generate(cfg, out=out, progress=False)
+for bad in (0, 10_000):
+    try:
+        bs.generate(cfg, out=out, threads=bad, progress=False)
+    except bs.BallastError as e:
+        print("refused", bad, e)
+try:
+    bs.generate(cfg, out=out, threads=1, progress=False)
+    had = 1
+except bs.BallastError as e:
+    m = re.search(r"already runs (\\d+) threads.*pass threads=(\\d+)", str(e))
+    assert m and m.group(1) == m.group(2), str(e)
+    had = int(m.group(1))
+    bs.generate(cfg, out=out, threads=had, progress=False)
+print("ran with", had)
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "refused 0 threads=0: need at least one thread" in r.stdout, r.stdout
+    assert "refused 10000 threads 10000: at most" in r.stdout, r.stdout
+    assert "ran with" in r.stdout, r.stdout
+
+
 def test_bad_files_and_keywords_raise_ballast_error_even_from_dataloader_workers(work: Path) -> None:
     """BallastError pickles (DataLoader workers and process pools carry it back, where an
     unpicklable one hangs the loader); malformed COCO files, a missing image and bad keywords
