@@ -648,6 +648,81 @@ fn render_of_a_generated_scene_reproduces_its_images_and_takes_new_settings() {
 }
 
 #[test]
+fn render_leaves_a_generated_scene_alone_and_needs_its_grains() {
+    let r = reference();
+    let scene = r.join("scenes/s00000-fi7");
+    let before = std::fs::read(scene.join("scene.json")).unwrap();
+    let fails = |args: &[&std::ffi::OsStr], expect: &[&str]| {
+        let o = bin().arg("render").args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} should fail");
+        assert!(
+            !err.contains("panicked") && err.lines().count() == 1,
+            "{err}"
+        );
+        for e in expect {
+            assert!(err.contains(e), "{args:?}: {err}");
+        }
+    };
+    // Into its own folder (its labels describe its images), or a demo over its scene.json.
+    fails(
+        &[
+            "--resolution".as_ref(),
+            "16".as_ref(),
+            "--spp".as_ref(),
+            "1".as_ref(),
+            "--out".as_ref(),
+            scene.as_os_str(),
+            scene.as_os_str(),
+        ],
+        &["--out", "COMPLETE"],
+    );
+    let json = scene.join("scene.json");
+    fails(
+        &["--demo".as_ref(), "2".as_ref(), json.as_os_str()],
+        &["scene.json", "exists"],
+    );
+    assert_eq!(std::fs::read(scene.join("scene.json")).unwrap(), before);
+    // Out of range before any pixel is traced.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("x");
+    fails(
+        &[
+            "--exposure-ev".as_ref(),
+            "20".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            scene.as_os_str(),
+        ],
+        &["--exposure-ev 20", "8"],
+    );
+    assert!(!out.exists());
+    // A copy of the dataset whose scene lost grains.bin is refused, naming the file.
+    let copy = tmp.path().join("ds");
+    let sc = copy.join("scenes/s00000-fi7");
+    std::fs::create_dir_all(&sc).unwrap();
+    std::fs::copy(r.join("config.toml"), copy.join("config.toml")).unwrap();
+    for f in std::fs::read_dir(&scene).unwrap() {
+        let f = f.unwrap().path();
+        if f.is_file() && f.file_name().unwrap() != "grains.bin" {
+            std::fs::copy(&f, sc.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+    fails(
+        &[
+            "--resolution".as_ref(),
+            "16".as_ref(),
+            "--spp".as_ref(),
+            "1".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            sc.as_os_str(),
+        ],
+        &["grains.bin"],
+    );
+}
+
+#[test]
 fn compact_meshes_are_library_shapes_whose_poses_give_the_world_meshes() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = tiny_config(dir.path(), "");

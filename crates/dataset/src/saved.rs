@@ -116,8 +116,14 @@ pub fn load_saved_scene(path: &Path) -> Result<SavedScene, String> {
     let grains = match std::fs::File::open(&grains_path) {
         Ok(f) => Grains::read(std::io::BufReader::new(f))
             .map_err(|e| format!("{}: {e}", grains_path.display()))?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Grains::default(),
-        Err(e) => return Err(format!("{}: {e}", grains_path.display())),
+        // `generate` writes it for every scene, empty or not: without it the fines would
+        // render bare, and the images would silently differ from the dataset's.
+        Err(e) => {
+            return Err(format!(
+                "{}: {e} (a generated scene's grains)",
+                grains_path.display()
+            ))
+        }
     };
     let n = lib.shapes.len() as u32;
     let bad_shape = |what: &str, id: u32, shape: u32| {

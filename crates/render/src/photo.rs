@@ -64,12 +64,16 @@ pub struct Photo {
     pub seed: u64,
 }
 
+/// The largest exposure shift, in stops, either way: 2^8 brighter or darker than the metered
+/// white card already clips or blackens a whole image.
+pub const MAX_EXPOSURE_EV: f32 = 8.0;
+
 impl Photo {
     /// Checks ranges; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
-        if !self.exposure_ev.is_finite() || self.exposure_ev.abs() > 8.0 {
+        if !self.exposure_ev.is_finite() || self.exposure_ev.abs() > MAX_EXPOSURE_EV {
             return Err(format!(
-                "exposure_ev {} must be within +-8 stops",
+                "exposure_ev {} must be within +-{MAX_EXPOSURE_EV} stops",
                 self.exposure_ev
             ));
         }

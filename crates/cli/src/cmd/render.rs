@@ -54,7 +54,8 @@ pub struct Args {
     /// Also write linear-radiance EXR images.
     #[arg(long)]
     pub exr: bool,
-    /// Exposure shift in stops (the default meters a white card, see ballast_render::tonemap).
+    /// Exposure shift in stops, -8 to 8 (the default meters a white card, see
+    /// ballast_render::tonemap).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub exposure_ev: f32,
     /// Maximum path length (surface interactions).
@@ -96,9 +97,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (1..=MAX_DEMO_ROCKS).contains(&n),
             "--demo {n}: 1 to {MAX_DEMO_ROCKS} rocks"
         );
+        // A new file only: SCENE is the file a render reads, and may be a dataset's scene.json.
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&args.scene)
+            .map_err(|e| match e.kind() {
+                std::io::ErrorKind::AlreadyExists => anyhow::anyhow!(
+                    "{}: exists; --demo writes a new scene file (remove it or name another)",
+                    args.scene.display()
+                ),
+                _ => anyhow::anyhow!("writing {}: {e}", args.scene.display()),
+            })?;
         let scene = ballast_render::test_scene::rock_scene(n, 0.5, true, args.seed.unwrap_or(0));
-        let text = serde_json::to_string(&scene)?;
-        std::fs::write(&args.scene, text)
+        serde_json::to_writer(std::io::BufWriter::new(file), &scene)
             .with_context(|| format!("writing {}", args.scene.display()))?;
         outln!(
             "wrote demo scene with {n} rocks to {}",
@@ -110,10 +122,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         anyhow::bail!("--max-depth must be >= 1");
     }
     ballast_dataset::generate::check_threads(args.threads).context("--threads")?;
-    if !args.exposure_ev.is_finite() {
+    let most = ballast_render::photo::MAX_EXPOSURE_EV;
+    if !(args.exposure_ev.is_finite() && args.exposure_ev.abs() <= most) {
         anyhow::bail!(
-            "--exposure-ev {}: must be a number of stops",
+            "--exposure-ev {}: must be a number of stops within +-{most}",
             args.exposure_ev
+        );
+    }
+    // A generated scene's folder holds its dataset's labels for exactly its images: a render
+    // into it would replace them with images those labels do not describe.
+    if args
+        .out
+        .join(ballast_dataset::layout::COMPLETE_MARKER)
+        .exists()
+    {
+        anyhow::bail!(
+            "--out {}: a generated scene's folder (it holds {}); render into another folder",
+            args.out.display(),
+            ballast_dataset::layout::COMPLETE_MARKER
         );
     }
     if let Some(t) = args.noise_threshold {
