@@ -24,8 +24,10 @@ fn files_claiming_far_more_than_they_hold_fail_fast_and_small() {
     std::fs::create_dir_all(&scene).unwrap();
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/small_scene.json");
     std::fs::copy(fixture, scene.join("scene.json")).unwrap();
-    // The scene reads fine without grains (the built-in library is built here, outside the
+    // The scene reads fine with no grains (the built-in library is built here, outside the
     // measurement: it is the same for every scene).
+    let none = std::fs::File::create(scene.join("grains.bin")).unwrap();
+    ballast_pile::Grains::default().write(none).unwrap();
     ballast_dataset::saved::load_saved_scene(&scene).unwrap();
 
     let mut grains = b"BGRN".to_vec();
