@@ -133,6 +133,37 @@ fn bad_inputs_fail_with_one_clear_line() {
     );
     let e = run(&[scene.to_str().unwrap(), "--camera", "sideways"]);
     assert!(e.contains("camera 'sideways'"), "{e}");
+    // Two stones under one id would paint one mask; a misspelt key would silently be ignored.
+    let twice = dir.path().join("twice.json");
+    let inst = r#"{ "shape": 0, "particle_id": 3, "material": 0,
+                   "transform": { "rotation": [0,0,0,1], "translation": [0,0,0.05], "scale": 0.1 } }"#;
+    std::fs::write(
+        &twice,
+        CUBE_SCENE.replacen(
+            inst,
+            &format!("{inst}, {}", inst.replace("0.05]", "0.2]")),
+            1,
+        ),
+    )
+    .unwrap();
+    let e = run(&[twice.to_str().unwrap(), "--resolution", "8", "--spp", "1"]);
+    assert!(
+        e.contains("instances[1].particle_id = 3") && e.contains("instances[0]"),
+        "{e}"
+    );
+    for (from, to, key) in [
+        ("\"floor_material\"", "\"floor_materal\"", "floor_materal"),
+        ("\"mix_r\"", "\"mixr\"", "mixr"),
+        ("\"scale\": 0.1", "\"scale\": 0.1, \"size\": 1", "size"),
+    ] {
+        let typo = dir.path().join("typo.json");
+        std::fs::write(&typo, CUBE_SCENE.replacen(from, to, 1)).unwrap();
+        let e = run(&[typo.to_str().unwrap(), "--resolution", "8", "--spp", "1"]);
+        assert!(
+            e.contains("typo.json") && e.contains(&format!("unknown field `{key}`")),
+            "{e}"
+        );
+    }
 }
 
 #[test]

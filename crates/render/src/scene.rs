@@ -23,6 +23,7 @@ use crate::{RenderError, Result};
 /// A library shape: an indexed triangle mesh in its own frame (the shape library normalises to
 /// volume-equivalent diameter 1, centred on the centroid; any size works here).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ShapeMesh {
     /// Vertex positions (shape frame).
     pub vertices: Vec<[f32; 3]>,
@@ -45,6 +46,7 @@ impl ShapeMesh {
 
 /// A similarity transform: `world = translation + scale * rotate(rotation, local)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Transform {
     /// Unit quaternion `[x, y, z, w]` (the order of `ballast_core::Rng::rotation`).
     pub rotation: [f32; 4],
@@ -65,6 +67,7 @@ impl Transform {
 
 /// One placed particle: a library shape under a transform.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Instance {
     /// Index into [`RenderScene::shapes`].
     pub shape: u32,
@@ -81,6 +84,7 @@ pub struct Instance {
 /// without an id of its own (it shows as 0 in the instance pass). Kept compact (36 bytes) because
 /// a scene may hold 10 million of them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Grain {
     /// Index into [`RenderScene::shapes`].
     pub shape: u32,
@@ -95,6 +99,7 @@ pub struct Grain {
 /// Sample (i, j) sits at `(origin[0] + i * cell, origin[1] + j * cell)` and is stored at
 /// `heights[j * nx + i]`. The grid is triangulated (two triangles per cell) into its own BLAS.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct HeightField {
     /// World (x, y) of sample (0, 0), metres.
     pub origin: [f32; 2],
@@ -112,6 +117,7 @@ pub struct HeightField {
 
 /// The container: floor centred on the origin at z = 0; transparent walls (not rendered).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Container {
     /// Floor size (x, y), metres.
     pub size: [f32; 2],
@@ -121,6 +127,7 @@ pub struct Container {
 
 /// Everything the renderer needs about a scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RenderScene {
     /// The container.
     pub container: Container,
@@ -235,8 +242,18 @@ impl RenderScene {
             }
             Ok(())
         };
+        // Two instances under one id would paint one mask; 0 ("no particle") may repeat.
+        let mut first_of: std::collections::HashMap<u32, usize> = Default::default();
         for (k, i) in self.instances.iter().enumerate() {
             check_tf("instances", k, i.shape, i.material, &i.transform)?;
+            if i.particle_id != 0 {
+                if let Some(j) = first_of.insert(i.particle_id, k) {
+                    return bad(format!(
+                        "instances[{k}].particle_id = {} is also instances[{j}]'s: ids name one particle each (0 for none)",
+                        i.particle_id
+                    ));
+                }
+            }
         }
         for (k, g) in self.grains.iter().enumerate() {
             check_tf("grains", k, g.shape, g.material, &g.transform)?;

@@ -61,6 +61,7 @@ fn default_gap_band() -> f32 {
 
 /// A surface material.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Material {
     /// The coarse (clean rock, or fines-surface) texture.
     pub coarse: Look,
