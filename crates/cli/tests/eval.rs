@@ -166,6 +166,23 @@ fn eval_bad_input_names_the_file_and_item() {
         &[],
     );
     assert!(e.contains("detection 0") && e.contains("RLE"), "{e}");
+    // Polygons pycocotools refuses, and an odd count of coordinates.
+    for (poly, expect) in [
+        ("[[1,2,3]]", "polygon 0 has 3 numbers"),
+        ("[]", "empty polygon list"),
+        ("[[0,0,3,0,3,3,1]]", "polygon 0 has an odd count"),
+    ] {
+        let e = run(
+            &format!(
+                r#"[{{"image_id": 1, "category_id": 1, "score": 1, "segmentation": {poly}}}]"#
+            ),
+            &[],
+        );
+        assert!(
+            e.contains("detection 0") && e.contains(expect),
+            "{poly}: {e}"
+        );
+    }
     let e = run("[]", &["--max-dets", "1,10"]);
     assert!(e.contains("--max-dets"), "{e}");
 }

@@ -374,12 +374,29 @@ impl Rle {
     /// so a vertex 10^9 pixels away would cost billions of steps and as many bytes).
     pub fn try_from_polygons(polys: &[Vec<f64>], h: u32, w: u32) -> Result<Rle, CocoError> {
         check_pixels(h, w)?;
+        // pycocotools reads a list whose first entry has 4 numbers as boxes, one with more as
+        // polygons, and refuses anything else ("input type is not supported").
+        match polys.first().map(Vec::len) {
+            None => return Err(CocoError::Rle("an empty polygon list".into())),
+            Some(n @ 0..=3) => {
+                return Err(CocoError::Rle(format!(
+                    "polygon 0 has {n} numbers: a box is 4, a polygon at least 6 (x y pairs)"
+                )))
+            }
+            _ => {}
+        }
         let boxes = polys.first().is_some_and(|p| p.len() == 4);
         let budget = MAX_OUTLINE_TURNS * 2.0 * (h as f64 + w as f64 + 2.0);
         for (i, p) in polys.iter().enumerate() {
             if let Some(v) = p.iter().find(|v| !v.is_finite()) {
                 return Err(CocoError::Rle(format!(
                     "polygon {i} has the coordinate {v}"
+                )));
+            }
+            if !boxes && p.len() % 2 == 1 {
+                return Err(CocoError::Rle(format!(
+                    "polygon {i} has an odd count of numbers ({}): x y pairs",
+                    p.len()
                 )));
             }
             if boxes && p.len() != 4 {
