@@ -141,6 +141,8 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
     fails(
         bin().args([
             "pile",
+            "--layout",
+            "sparse",
             "--count",
             "4000000000",
             "--out",

@@ -163,7 +163,19 @@ fn bad_pile_input_fails_with_a_clear_message() {
         (vec!["--density", "-5"], "density"),
         (vec!["--gradation", "nosuch"], "nosuch"),
         (vec!["--layout", "round"], "--layout 'round'"),
-        (vec!["--count", "9-3"], "--count '9-3'"),
+        (
+            vec!["--layout", "sparse", "--count", "9-3"],
+            "--count '9-3'",
+        ),
+        // Each layout's own size setting; the other one is not silently ignored.
+        (
+            vec!["--count", "20"],
+            "--count applies to the paper and sparse",
+        ),
+        (
+            vec!["--layout", "paper", "--depth-layers", "3"],
+            "--depth-layers applies to the dense",
+        ),
     ] {
         let o = bin()
             .args(["pile", "--out"])
@@ -176,6 +188,18 @@ fn bad_pile_input_fails_with_a_clear_message() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     }
+    // A folder holding anything (another pile, a dataset scene) is not written into.
+    let used = dir.path().join("used");
+    std::fs::create_dir_all(&used).unwrap();
+    std::fs::write(used.join("COMPLETE"), "").unwrap();
+    let o = bin()
+        .args(["pile", "--layout", "paper", "--count", "5", "--out"])
+        .arg(&used)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("not empty"), "{err}");
+    assert_eq!(std::fs::read_dir(&used).unwrap().count(), 1);
 }
 
 /// Panics at the first line where `written` and `reparsed` (the file parsed as a

@@ -32,7 +32,7 @@ pub struct Args {
     /// paper's text: 1 m x 1 m, 400-600 coarse particles).
     #[arg(long, default_value = "dense")]
     layout: String,
-    /// Output folder (created if missing).
+    /// Output folder: a new or empty one (a pile's files are one pile's).
     #[arg(long)]
     out: PathBuf,
     /// Also write the settled scene as binary glTF (`scene.glb`).
@@ -45,9 +45,9 @@ pub struct Args {
     /// runner's count for the FI in `paper`, 400-600 in `sparse`).
     #[arg(long)]
     count: Option<String>,
-    /// Dense layout: pile depth in coarse median sizes.
-    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
-    depth_layers: f64,
+    /// Dense layout: pile depth in coarse median sizes [default: 2].
+    #[arg(long, allow_negative_numbers = true)]
+    depth_layers: Option<f64>,
     /// Rock friction coefficient.
     #[arg(long, allow_negative_numbers = true)]
     friction: Option<f64>,
@@ -111,12 +111,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     let gradation = resolve_name(&args.gradation, Path::new("."))
         .with_context(|| format!("--gradation '{}'", args.gradation))?;
+    // Each layout takes one of the two size settings; the other would be silently ignored.
+    let dense = matches!(layout, Layout::Dense);
+    if dense && args.count.is_some() {
+        bail!("--count applies to the paper and sparse layouts; a dense pile's size is --depth-layers");
+    }
+    if !dense && args.depth_layers.is_some() {
+        bail!(
+            "--depth-layers applies to the dense layout; a {} pile's size is --count",
+            args.layout
+        );
+    }
+    // Stale meshes of another pile, or a dataset scene's labels, would sit beside this one.
+    if let Ok(mut entries) = std::fs::read_dir(&args.out) {
+        if entries.next().is_some() {
+            bail!(
+                "--out {}: not empty; pile writes a new folder (remove it or name another)",
+                args.out.display()
+            );
+        }
+    }
     let mut spec = SceneSpec::new(gradation, layout, args.seed);
     spec.scene = args.scene;
     if let Some(c) = &args.count {
         spec.count = parse_count(c)?;
     }
-    spec.depth_layers = args.depth_layers;
+    if let Some(d) = args.depth_layers {
+        spec.depth_layers = d;
+    }
     let c = &mut spec.config;
     c.density = args.density;
     if let Some(v) = args.friction {
