@@ -8,7 +8,7 @@
 # optional third argument, else the array's task count, so the indices must run 0..N-1. Each
 # scene is written into a private partial folder and renamed into place when complete, so a
 # failed or cancelled task is submitted again on its own, naming N (a one-task array would
-# otherwise count as a plan of one shard):
+# otherwise count as a plan of one shard, and is refused; a plan of one shard names 1):
 #
 #   sbatch --array=2 deploy/slurm/generate.sbatch CONFIG.toml /shared/dataset 4
 #
@@ -25,6 +25,12 @@ SHARDS=${3:-${SLURM_ARRAY_TASK_COUNT:?$usage}}
 if ! [[ $SHARDS =~ ^[0-9]+$ ]] || [ "$INDEX" -ge "$SHARDS" ]; then
   echo "generate.sbatch: array index $INDEX is not below the shard count '$SHARDS';" \
     "use indices 0..N-1, and name N when resubmitting single indices:" \
+    "sbatch --array=$INDEX generate.sbatch $CONFIG $OUT N" >&2
+  exit 2
+fi
+if [ -z "${3:-}" ] && [ "$SHARDS" = 1 ]; then
+  echo "generate.sbatch: a one-task array without the shard count would take every scene" \
+    "(other tasks' too); name N, 1 for a plan of one shard:" \
     "sbatch --array=$INDEX generate.sbatch $CONFIG $OUT N" >&2
   exit 2
 fi

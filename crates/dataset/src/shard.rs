@@ -62,6 +62,32 @@ impl Shard {
         Ok(None)
     }
 
+    /// The shard of a run: `shard` (`K/N`, the `--shard` flag) when given, else the
+    /// scheduler's ([`Shard::from_env`]) with `count` (`--shards`), else all scenes. Both, or
+    /// a count without a scheduler's index, are errors: either would run other scenes than
+    /// the user meant (the count would be silently ignored).
+    pub fn resolve(
+        shard: Option<&str>,
+        count: Option<u64>,
+        get: impl Fn(&str) -> Option<String>,
+    ) -> Result<Shard, DatasetError> {
+        match (shard, count) {
+            (Some(s), Some(n)) => Err(DatasetError::ShardEnv(format!(
+                "shard {s} and shard count {n}: give one (the count is for a scheduler's index)"
+            ))),
+            (Some(s), None) => s.parse(),
+            (None, count) => match Self::from_env(get, count)? {
+                Some(s) => Ok(s),
+                None if count.is_some() => Err(DatasetError::ShardEnv(format!(
+                    "shard count {} without a scheduler's index (SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX); \
+                     for one shard by hand give shard K/N",
+                    count.unwrap_or_default()
+                ))),
+                None => Ok(Shard::ALL),
+            },
+        }
+    }
+
     fn new(k: u64, n: u64) -> Result<Shard, DatasetError> {
         if n == 0 || k >= n {
             return Err(DatasetError::BadShard(format!("{k}/{n}")));
@@ -133,5 +159,17 @@ mod tests {
         assert_eq!(s.unwrap(), Some(Shard { k: 1, n: 3 }));
         assert!(Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "1")]), None).is_err());
         assert_eq!(Shard::from_env(env(&[]), None).unwrap(), None);
+        // The flag, the scheduler, or all; a count that nothing would use is refused.
+        let r = |shard, count, pairs: &[(&str, &str)]| Shard::resolve(shard, count, env(pairs));
+        assert_eq!(r(Some("1/2"), None, &[]).unwrap(), Shard { k: 1, n: 2 });
+        assert_eq!(r(None, None, &[]).unwrap(), Shard::ALL);
+        assert_eq!(
+            r(None, Some(3), &[("JOB_COMPLETION_INDEX", "2")]).unwrap(),
+            Shard { k: 2, n: 3 }
+        );
+        let e = r(Some("1/2"), Some(4), &[]).unwrap_err().to_string();
+        assert!(e.contains("1/2") && e.contains("4"), "{e}");
+        let e = r(None, Some(4), &[]).unwrap_err().to_string();
+        assert!(e.contains("JOB_COMPLETION_INDEX"), "{e}");
     }
 }

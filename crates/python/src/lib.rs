@@ -103,12 +103,7 @@ fn generate(
         (None, None) => ConfigSource::Default,
     };
     // As the CLI: the argument, else the scheduler's (Slurm array, Kubernetes Indexed Job).
-    let shard = match shard {
-        Some(s) => s.parse::<Shard>().map_err(err)?,
-        None => Shard::from_env(|k| std::env::var(k).ok(), shards)
-            .map_err(err)?
-            .unwrap_or(Shard::ALL),
-    };
+    let shard = Shard::resolve(shard.as_deref(), shards, |k| std::env::var(k).ok()).map_err(err)?;
     let request = GenerateRequest {
         config,
         overrides: Overrides {

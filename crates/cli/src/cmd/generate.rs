@@ -67,10 +67,9 @@ pub struct Args {
 
 /// The shard from the flag, else the scheduler's environment, else all scenes.
 fn shard_of(a: &Args) -> anyhow::Result<Shard> {
-    if let Some(s) = &a.shard {
-        return Ok(s.parse()?);
-    }
-    Ok(Shard::from_env(|k| std::env::var(k).ok(), a.shards)?.unwrap_or(Shard::ALL))
+    Ok(Shard::resolve(a.shard.as_deref(), a.shards, |k| {
+        std::env::var(k).ok()
+    })?)
 }
 
 /// A terminal gets a bar over the scenes and a spinner per scene in flight naming its stage;
