@@ -41,3 +41,21 @@ fn report_of_a_folder_that_is_no_dataset_fails_naming_dataset_json() {
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("dataset.json") && !e.contains("panicked"), "{e}");
 }
+
+#[test]
+fn report_out_naming_a_folder_is_refused_before_any_figure_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    fixture::write_fixture(&dir.path().join("ds"));
+    let folder = dir.path().join("pages");
+    std::fs::create_dir_all(&folder).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ballast-synth"))
+        .arg("report")
+        .arg(dir.path().join("ds"))
+        .arg("--out")
+        .arg(&folder)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && e.contains("a folder"), "{e}");
+    assert!(!dir.path().join("pages_files").exists());
+}

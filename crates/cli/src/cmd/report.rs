@@ -18,6 +18,13 @@ pub struct Args {
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let out = args.out.unwrap_or_else(|| args.dataset.join("report.html"));
+    // Checked first: the figures are written before the page.
+    anyhow::ensure!(
+        !out.is_dir(),
+        "--out {}: a folder; name the page's file (e.g. {})",
+        out.display(),
+        out.join("report.html").display()
+    );
     if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
