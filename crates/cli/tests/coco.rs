@@ -344,6 +344,26 @@ fn merge_then_split_keeps_every_annotation_once_with_unique_ids_and_valid_paths(
     );
     let names: Vec<&str> = m.categories.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["ballast", "sleeper"], "categories unified by name");
+    // Every merged record names the input and the id it had there.
+    for (i, mi) in m.images.iter().enumerate() {
+        let src = if i < da.images.len() {
+            &da.images[i]
+        } else {
+            &db.images[i - da.images.len()]
+        };
+        assert_eq!(mi.extra["source"], u64::from(i >= da.images.len()));
+        assert_eq!(mi.extra["source_id"], src.id);
+    }
+    for (i, ma) in m.annotations.iter().enumerate() {
+        let n = da.annotations.len();
+        let src = if i < n {
+            &da.annotations[i]
+        } else {
+            &db.annotations[i - n]
+        };
+        assert_eq!(ma.extra["source"], u64::from(i >= n));
+        assert_eq!(ma.extra["source_id"], src.id);
+    }
     // The 'ballast' annotations of input b keep their category by name.
     let ballast_b = db
         .annotations

@@ -19,7 +19,9 @@ use crate::CocoError;
 /// Ids are renumbered from 1 in input order (images, annotations), so the result depends only
 /// on the order of the inputs. Categories are unified by name: the output has one category
 /// per distinct name, numbered from 1 in order of first appearance. Each image records where
-/// it came from in `source` (input index) and `source_id` (its old id).
+/// it came from in `source` (input index) and `source_id` (its old id), and each annotation
+/// its old id in `source_id`: a generated dataset's ids are stable (DESIGN.md), so a merged
+/// record can still be traced to the scene file and particle it was made from.
 pub fn merge(inputs: &[(Dataset, &Path)], out_dir: &Path) -> Result<Dataset, CocoError> {
     let mut out = Dataset::default();
     let mut cat_by_name: BTreeMap<String, u64> = BTreeMap::new();
@@ -61,6 +63,8 @@ pub fn merge(inputs: &[(Dataset, &Path)], out_dir: &Path) -> Result<Dataset, Coc
         for (ai, a) in ds.annotations.iter().enumerate() {
             let mut an = a.clone();
             an.id = out.annotations.len() as u64 + 1;
+            an.extra.insert("source".into(), Value::from(src as u64));
+            an.extra.insert("source_id".into(), Value::from(a.id));
             an.image_id = *img_map.get(&a.image_id).ok_or_else(|| {
                 CocoError::invalid(
                     dir,
