@@ -74,6 +74,9 @@ pub enum ReportError {
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] ballast_core::plot::PlotError),
+    /// The COCO file could not be read (the message names it).
+    #[error(transparent)]
+    Coco(#[from] ballast_coco::CocoError),
 }
 
 fn invalid(path: &Path, msg: impl Into<String>) -> ReportError {
@@ -218,8 +221,7 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
     // COCO counts per scene id.
     let coco_path = root.join("coco/annotations.json");
     let coco_counts: Option<BTreeMap<String, (u64, u64)>> = if coco_path.exists() {
-        let ds = ballast_coco::Dataset::load(&coco_path)
-            .map_err(|e| invalid(&coco_path, e.to_string()))?;
+        let ds = ballast_coco::Dataset::load(&coco_path)?;
         let mut scene_of: BTreeMap<u64, String> = BTreeMap::new();
         let mut m: BTreeMap<String, (u64, u64)> = BTreeMap::new();
         for img in &ds.images {

@@ -61,6 +61,16 @@ fn missing_required_field_names_the_scene_file_and_field() {
     std::fs::write(&sp, r#"{"gradation": "fi7"}"#).unwrap();
     let e = read_dataset(dir.path()).unwrap_err().to_string();
     assert!(e.contains("s001/scene.json") && e.contains("\"fi\""), "{e}");
+    // A broken COCO file is named once, with the parser's line.
+    let coco = dir.path().join("coco/annotations.json");
+    std::fs::write(&coco, "{trunc").unwrap();
+    let e = read_dataset(dir.path()).unwrap_err().to_string();
+    assert!(
+        e.matches("annotations.json").count() == 1 && e.contains("line 1"),
+        "{e}"
+    );
+    fixture::write_fixture(dir.path());
+    std::fs::write(&sp, r#"{"gradation": "fi7"}"#).unwrap();
     std::fs::remove_file(dir.path().join("dataset.json")).unwrap();
     let e = read_dataset(dir.path()).unwrap_err().to_string();
     assert!(e.contains("dataset.json") && e.contains("required"), "{e}");
