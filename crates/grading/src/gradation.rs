@@ -64,6 +64,13 @@ impl Gradation {
             if !(s.is_finite() && s > 0.0) {
                 return Err(bad(format!("sieve size {} mm is not positive", s * 1e3)));
             }
+            // Ballast sieves stop at a few inches; a metre-sized stone fits no container.
+            if s > 1.0 {
+                return Err(bad(format!(
+                    "sieve size {} mm is beyond 1000 mm (a size in the wrong unit?)",
+                    s * 1e3
+                )));
+            }
             if !(p.is_finite() && (0.0..=100.0).contains(&p)) {
                 return Err(bad(format!(
                     "percent passing {p} at {} mm is outside 0..100",
@@ -275,6 +282,12 @@ mod tests {
         assert!(Gradation::new("neg", vec![(-0.001, 10.0), (0.1, 100.0)]).is_err());
         assert!(Gradation::new("pct", vec![(0.001, 110.0), (0.1, 100.0)]).is_err());
         assert!(Gradation::new("one", vec![(0.1, 100.0)]).is_err());
+        // A sieve beyond a metre is a size in the wrong unit (here 50 m).
+        let e = Gradation::new("um", vec![(0.001, 10.0), (50.0, 100.0)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("50000 mm") && e.contains("unit"), "{e}");
+        assert!(Gradation::new("ok", vec![(0.001, 10.0), (1.0, 100.0)]).is_ok());
     }
 
     #[test]

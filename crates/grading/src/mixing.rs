@@ -13,7 +13,7 @@ pub fn talbot(d_max: f64, n: f64) -> Result<Gradation, GradingError> {
     if !(n.is_finite() && n > 0.0) {
         return Err(GradingError::Invalid {
             name: format!("talbot{n}"),
-            problem: format!("Talbot exponent must be positive, got {n}"),
+            problem: format!("Talbot exponent must be a positive number, got {n}"),
         });
     }
     let points = SIEVES
