@@ -665,18 +665,14 @@ fn render_leaves_a_generated_scene_alone_and_needs_its_grains() {
         }
     };
     // Into its own folder (its labels describe its images), or a demo over its scene.json.
-    fails(
-        &[
-            "--resolution".as_ref(),
-            "16".as_ref(),
-            "--spp".as_ref(),
-            "1".as_ref(),
-            "--out".as_ref(),
-            scene.as_os_str(),
-            scene.as_os_str(),
-        ],
-        &["--out", "COMPLETE"],
-    );
+    // A 16 px, 1 spp render of `from` into `out`.
+    let tiny = |out: &Path, from: &Path, expect: &[&str]| {
+        let args = ["--resolution", "16", "--spp", "1", "--out"].map(std::ffi::OsStr::new);
+        let mut all: Vec<&std::ffi::OsStr> = args.to_vec();
+        all.extend([out.as_os_str(), from.as_os_str()]);
+        fails(&all, expect)
+    };
+    tiny(&scene, &scene, &["--out", "COMPLETE"]);
     let json = scene.join("scene.json");
     fails(
         &["--demo".as_ref(), "2".as_ref(), json.as_os_str()],
@@ -708,18 +704,7 @@ fn render_leaves_a_generated_scene_alone_and_needs_its_grains() {
             std::fs::copy(&f, sc.join(f.file_name().unwrap())).unwrap();
         }
     }
-    fails(
-        &[
-            "--resolution".as_ref(),
-            "16".as_ref(),
-            "--spp".as_ref(),
-            "1".as_ref(),
-            "--out".as_ref(),
-            out.as_os_str(),
-            sc.as_os_str(),
-        ],
-        &["grains.bin"],
-    );
+    tiny(&out, &sc, &["grains.bin"]);
 }
 
 #[test]
