@@ -1,5 +1,6 @@
 //! One module per subcommand: its clap arguments and a `run` that calls the library.
 
+pub mod busy;
 pub mod coco;
 pub mod eval;
 pub mod generate;

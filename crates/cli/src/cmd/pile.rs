@@ -170,13 +170,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         b.build().context("starting the worker threads")?
     };
+    let busy = super::busy::start("building the shape library");
     let t0 = Instant::now();
     let lib = pool.install(Library::builtin);
     let library_s = t0.elapsed().as_secs_f64();
+    busy.step(&format!(
+        "settling the {} pile of '{}'",
+        args.layout, args.gradation
+    ));
     let scene = pool
         .install(|| build_scene(&lib, &spec))
         .with_context(|| format!("building the {} pile of '{}'", args.layout, args.gradation))?;
     let penetration = if args.check_penetration {
+        busy.step("measuring the interpenetration of the render meshes");
         let p = pool
             .install(|| max_penetration(&lib, &scene.pile.particles))
             .map_err(|e| anyhow::anyhow!("measuring penetration: {e}"))?;
@@ -186,6 +192,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
 
     let out = &args.out;
+    busy.step(&format!("writing {}", out.display()));
     write_folder(
         out,
         &spec,
@@ -199,6 +206,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
     )
     .map_err(anyhow::Error::msg)?;
+    drop(busy);
     let p = &scene.pile;
     outln!(
         "{}: {} coarse + {} small particles, {} grains; fines height {:.1} mm; depth {:.1} mm \

@@ -192,11 +192,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         denoised: args.denoised,
         photos,
     };
+    let busy = super::busy::start(&format!(
+        "rendering {} at {} px / {} spp, {} lighting(s)",
+        args.scene.display(),
+        args.resolution,
+        args.spp,
+        job.lightings.len()
+    ));
     let report = match saved {
         Some(s) => run_job_on(&job, s.render, t0),
         None => run_job(&job),
     }
     .with_context(|| format!("rendering {}", args.scene.display()))?;
+    drop(busy);
     let rays: u64 = report.views.iter().map(|v| v.rays).sum();
     let secs: f64 = report.views.iter().map(|v| v.seconds).sum();
     outln!(
