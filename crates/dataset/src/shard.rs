@@ -76,14 +76,13 @@ impl Shard {
                 "shard {s} and shard count {n}: give one (the count is for a scheduler's index)"
             ))),
             (Some(s), None) => s.parse(),
-            (None, count) => match Self::from_env(get, count)? {
-                Some(s) => Ok(s),
-                None if count.is_some() => Err(DatasetError::ShardEnv(format!(
-                    "shard count {} without a scheduler's index (SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX); \
-                     for one shard by hand give shard K/N",
-                    count.unwrap_or_default()
+            (None, count) => match (Self::from_env(get, count)?, count) {
+                (Some(s), _) => Ok(s),
+                (None, Some(n)) => Err(DatasetError::ShardEnv(format!(
+                    "shard count {n} without a scheduler's index (SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX); \
+                     for one shard by hand give shard K/N"
                 ))),
-                None => Ok(Shard::ALL),
+                (None, None) => Ok(Shard::ALL),
             },
         }
     }
