@@ -151,6 +151,11 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
         &["--count", "4000000000"],
     );
     fails(
+        bin().args(["pile", "--threads", "0", "--out", s(&dir.path().join("p"))]),
+        &["--threads", "threads 0", "at least one"],
+    );
+    assert!(!dir.path().join("p").exists(), "pile --threads 0 wrote");
+    fails(
         bin().args([
             "shapes",
             "build",

@@ -482,7 +482,7 @@ pub fn generate(
 /// machine before any work is done.
 pub const MAX_THREADS: usize = 1024;
 
-/// Refuses a worker count above [`MAX_THREADS`]: one check for `generate`, `render` and `pile`.
+/// Refuses a worker count above [`MAX_THREADS`]: the bound `generate`, `render` and `pile` share.
 pub fn check_threads(threads: usize) -> Result<(), GenerateError> {
     if threads > MAX_THREADS {
         return Err(GenerateError::Other(format!(
@@ -493,15 +493,21 @@ pub fn check_threads(threads: usize) -> Result<(), GenerateError> {
     Ok(())
 }
 
-/// Sizes the global rayon pool (the work inside scenes) once per process; output does not
-/// depend on it. Fails when the pool was already started with another size.
-pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
+/// Refuses a worker count `generate`, Python's `generate` and `pile` cannot run: zero (they
+/// take "left out" for all cores; only `render` reads 0 that way) or above [`MAX_THREADS`].
+pub fn check_worker_threads(threads: usize) -> Result<(), GenerateError> {
     if threads == 0 {
         return Err(GenerateError::Other(
             "threads 0: need at least one thread (leave it out for all cores)".into(),
         ));
     }
-    check_threads(threads)?;
+    check_threads(threads)
+}
+
+/// Sizes the global rayon pool (the work inside scenes) once per process; output does not
+/// depend on it. Fails when the pool was already started with another size.
+pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
+    check_worker_threads(threads)?;
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global()

@@ -47,13 +47,9 @@ static POOL_SIZE: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
 /// (all cores, or `RAYON_NUM_THREADS`). A pool cannot be resized once started, so a later
 /// call must ask for the size it has, or leave `threads` out.
 fn size_pool(threads: Option<usize>) -> Result<usize, GenerateError> {
-    if threads == Some(0) {
-        return Err(GenerateError::Other(
-            "threads=0: need at least one thread (leave it out for all cores)".into(),
-        ));
-    }
+    // Checked here as well as in `set_threads`: a later call never reaches it.
     if let Some(t) = threads {
-        ballast_dataset::generate::check_threads(t)?;
+        ballast_dataset::generate::check_worker_threads(t)?;
     }
     let had = *POOL_SIZE.get_or_init(|| match threads {
         // Fails only when something else in the process already started the pool.

@@ -310,7 +310,7 @@ print("ran with", had)
 """
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert "refused 0 threads=0: need at least one thread" in r.stdout, r.stdout
+    assert "refused 0 threads 0: need at least one thread" in r.stdout, r.stdout
     assert "refused 10000 threads 10000: at most" in r.stdout, r.stdout
     assert "ran with" in r.stdout, r.stdout
 

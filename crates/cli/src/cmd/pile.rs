@@ -162,10 +162,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let pool = {
         let mut b = rayon::ThreadPoolBuilder::new();
         if let Some(t) = args.threads {
-            if t == 0 {
-                bail!("--threads 0: need at least one thread");
-            }
-            ballast_dataset::generate::check_threads(t).context("--threads")?;
+            ballast_dataset::generate::check_worker_threads(t).context("--threads")?;
             b = b.num_threads(t);
         }
         b.build().context("starting the worker threads")?
