@@ -81,6 +81,18 @@ fn pile_writes_scene_meshes_grains_and_glb_identically_on_one_and_two_threads() 
     assert!(doc.pile.fines.height > 0.0);
     assert!(doc.psd.max_deviation.points <= 2.0);
     assert!(doc.psd.realised_indices.fi > 0.0);
+    // The target's void contamination takes compacted ballast's coarse porosity, as `gradation
+    // show` does, and the fines porosity the pile was filled at; not the dense layout's sizing
+    // porosity.
+    let spec_fines = doc.pile_recipe.as_ref().unwrap().spec.config.fines.porosity;
+    assert_eq!(
+        doc.psd.target_indices,
+        ballast_grading::FoulingIndices::with_porosities(
+            &ballast_grading::presets::preset("fi23").unwrap(),
+            spec_fines,
+            ballast_grading::fouling_index::DEFAULT_COARSE_POROSITY,
+        )
+    );
     // `render` takes generated scenes only, and says so for a pile folder.
     let o = bin()
         .args(["render", "--out"])

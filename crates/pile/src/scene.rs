@@ -7,6 +7,7 @@ use crate::{
     PileError,
 };
 use ballast_core::SeedKey;
+use ballast_grading::fouling_index::DEFAULT_COARSE_POROSITY;
 use ballast_grading::sampling::{max_deviation, realised};
 use ballast_grading::{
     sample_coarse, CoarseSample, FoulingIndices, Gradation, SampleTarget, ShapeDims,
@@ -42,7 +43,9 @@ pub struct SceneSpec {
     pub count: (usize, usize),
     /// Dense layout: target depth in coarse median sizes.
     pub depth_layers: f64,
-    /// Dense layout: bulk porosity assumed to turn the depth into a coarse mass.
+    /// Dense layout: bulk porosity assumed to turn the depth into a coarse mass. A sizing rule
+    /// only: the scene's void contamination uses compacted ballast's porosity, as
+    /// `gradation show` does.
     pub coarse_porosity: f64,
 }
 
@@ -121,8 +124,9 @@ impl SceneSpec {
             config,
             count,
             depth_layers: 2.0,
-            // Loose, uncompacted angular rock: a little above the 0.40 of compacted ballast,
-            // so the settled pile reaches the target depth.
+            // Below compacted ballast's 0.40, i.e. more rock per depth: a dropped and shaken
+            // pile settles looser than track ballast, and at 0.30 its top reaches at least the
+            // target depth (measured at 2 layers: fi7 and fi39 2.30 median sizes, arema24 2.25).
             coarse_porosity: 0.30,
         }
     }
@@ -239,15 +243,17 @@ pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> 
     let real = realised(&format!("{} (realised)", grad.name), &items, &fines)?;
     let dev = max_deviation(grad, &real);
     Ok(Scene {
+        // Void contamination is a field measure of track ballast, so it takes compacted
+        // ballast's porosity, not the looser sizing rule above.
         target_indices: FoulingIndices::with_porosities(
             grad,
             spec.config.fines.porosity,
-            spec.coarse_porosity,
+            DEFAULT_COARSE_POROSITY,
         ),
         realised_indices: FoulingIndices::with_porosities(
             &real,
             spec.config.fines.porosity,
-            spec.coarse_porosity,
+            DEFAULT_COARSE_POROSITY,
         ),
         pile,
         sample,
