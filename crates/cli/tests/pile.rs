@@ -168,6 +168,28 @@ print("ok", coarse)
 }
 
 #[test]
+fn a_clean_gradations_pile_says_it_has_no_fines() {
+    // A clean gradation's fines surface height is negative by construction; the summary line
+    // says "no fines" rather than print it.
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["pile", "--gradation", "arema24", "--layout", "sparse"])
+        .args(["--count", "30", "--no-meshes", "--out"])
+        .arg(dir.path().join("p"))
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains("no fines") && !out.contains("fines height"),
+        "{out}"
+    );
+    let doc: SceneDocument =
+        serde_json::from_slice(&std::fs::read(dir.path().join("p/scene.json")).unwrap()).unwrap();
+    assert_eq!(doc.pile.fines.target_solid_volume, 0.0);
+}
+
+#[test]
 fn bad_pile_input_fails_with_a_clear_message() {
     let dir = tempfile::tempdir().unwrap();
     for (args, needle) in [

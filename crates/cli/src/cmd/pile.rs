@@ -205,14 +205,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     .map_err(anyhow::Error::msg)?;
     drop(busy);
     let p = &scene.pile;
+    // A clean gradation's surface sits below the floor by construction (see
+    // `FinesSurface::height`); a negative height would read as a fault.
+    let fines = if p.fines.target_solid_volume > 0.0 {
+        format!("fines height {:.1} mm", p.fines.height * 1e3)
+    } else {
+        "no fines".to_owned()
+    };
     outln!(
-        "{}: {} coarse + {} small particles, {} grains; fines height {:.1} mm; depth {:.1} mm \
+        "{}: {} coarse + {} small particles, {} grains; {fines}; depth {:.1} mm \
          ({:.2} median sizes); coverage {:.1}%; PSD within {:.3} points; settle {:.2} s",
         out.display(),
         p.particles.len(),
         p.small.len(),
         p.grains.len(),
-        p.fines.height * 1e3,
         p.mean_top_height * 1e3,
         p.mean_top_height / scene.target_coarse_median,
         100.0 * p.coverage,
