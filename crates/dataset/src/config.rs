@@ -622,6 +622,17 @@ impl Config {
                     "must be at least 2 (a variance needs two samples)",
                 ));
             }
+            if r.adaptive_min_spp() >= r.spp {
+                return Err(bad(
+                    "render.min_spp",
+                    r.adaptive_min_spp(),
+                    &format!(
+                        "must be below render.spp {}: a pixel may stop only after min_spp \
+                         samples, so adaptive sampling would never act (default min_spp 16)",
+                        r.spp
+                    ),
+                ));
+            }
         }
         if r.lightings.is_empty() {
             return Err(bad("render.lightings", "[]", "name at least one lighting"));
@@ -762,6 +773,11 @@ mod tests {
             ("noise_threshold = 0.0", "render.noise_threshold", "0"),
             ("noise_threshold = -0.5", "render.noise_threshold", "-0.5"),
             ("noise_threshold = 0.1\nmin_spp = 1", "render.min_spp", "1"),
+            (
+                "spp = 8\nnoise_threshold = 0.1",
+                "render.min_spp",
+                "below render.spp 8",
+            ),
         ] {
             let e = Config::parse(&format!("[render]\n{text}\n"), "a.toml")
                 .unwrap_err()

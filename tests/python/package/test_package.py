@@ -60,11 +60,17 @@ def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     """A Slurm array task (task 1 of 2) with adaptive sampling, denoised copies and compact
     meshes from Python writes what the CLI writes with ``--shard 1/2 --noise-threshold 0.05
     --denoised --compact-meshes``: the second scene only, same bytes."""
+    # 8 spp with a test every 4 samples, so pixels can stop early (the tiny config's 2 spp is
+    # below the default min_spp, which is refused with a noise threshold).
+    cfg = work / "adaptive.toml"
+    tiny = (work / "tiny.toml").read_text()
+    cfg.write_text(tiny.replace("spp = 2\n", "spp = 8\nmin_spp = 4\n"))
+    assert cfg.read_text() != tiny
     monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "1")
     monkeypatch.setenv("SLURM_ARRAY_TASK_COUNT", "2")
     py = work / "py_shard"
     report = ballast_synth.generate(
-        work / "tiny.toml",
+        cfg,
         out=py,
         noise_threshold=0.05,
         denoised=True,
@@ -77,7 +83,7 @@ def test_the_scheduler_shard_noise_threshold_and_denoised_work_as_the_cli_flags(
     monkeypatch.delenv("SLURM_ARRAY_TASK_COUNT")
     c = work / "cli_shard"
     subprocess.run(
-        [str(cli), "generate", "--config", str(work / "tiny.toml"), "--out", str(c),
+        [str(cli), "generate", "--config", str(cfg), "--out", str(c),
          "--shard", "1/2", "--noise-threshold", "0.05", "--denoised", "--compact-meshes", "--threads", "2"],
         check=True,
         capture_output=True,

@@ -149,6 +149,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.min_spp < 2 {
             anyhow::bail!("--min-spp {} must be >= 2", args.min_spp);
         }
+        if args.min_spp >= args.spp {
+            anyhow::bail!(
+                "--min-spp {} must be below --spp {}: a pixel may stop only after --min-spp \
+                 samples, so adaptive sampling would never act",
+                args.min_spp,
+                args.spp
+            );
+        }
     }
     let t0 = std::time::Instant::now();
     // A folder can only be a generated scene's: its scene.json is read (and its faults named)
