@@ -194,6 +194,14 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
         &mut render(&["--exposure-ev", "nan"]),
         &["--exposure-ev", "NaN"],
     );
+    fails(
+        &mut render(&["--noise-threshold", "0.1", "--min-spp", "2"]),
+        &["--min-spp 2", "below --spp 1"],
+    );
+    fails(
+        &mut render(&["--lighting", "sun,"]),
+        &["'sun,'", "empty name"],
+    );
     assert!(!out.exists(), "a refused render wrote files");
     // A render scene's numbers overflow f32 bounds long before they are infinite.
     let mut doc: serde_json::Value =

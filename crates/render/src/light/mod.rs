@@ -175,18 +175,24 @@ impl LightingName {
         }
     }
 
-    /// Parses a comma-separated list of names; an empty list is an error.
+    /// Parses a comma-separated list of names. An empty list, or an empty name in it (`sun,`,
+    /// `sun,,shade`: a name likely lost in editing), is an error.
     pub fn parse_list(s: &str) -> Result<Vec<Self>> {
-        let out = s
-            .split(',')
-            .map(str::trim)
-            .filter(|x| !x.is_empty())
-            .map(LightingName::parse)
-            .collect::<Result<Vec<_>>>()?;
-        if out.is_empty() {
+        if s.trim().is_empty() {
             return Err(RenderError::InvalidSetting("empty lighting list".into()));
         }
-        Ok(out)
+        s.split(',')
+            .map(str::trim)
+            .map(|x| {
+                if x.is_empty() {
+                    Err(RenderError::InvalidSetting(format!(
+                        "lighting list '{s}' has an empty name"
+                    )))
+                } else {
+                    LightingName::parse(x)
+                }
+            })
+            .collect()
     }
 
     /// The lighting with fixed defaults for what the name leaves open: the sun of
@@ -390,5 +396,9 @@ mod tests {
             }
         );
         assert!(LightingSpec::parse_list(" , ").is_err());
+        for bad in ["sun,", "sun,,shade", ",overcast"] {
+            let e = LightingSpec::parse_list(bad).unwrap_err().to_string();
+            assert!(e.contains(bad) && e.contains("empty name"), "{bad}: {e}");
+        }
     }
 }
