@@ -4,6 +4,7 @@
 
 pub mod alloc_probe;
 pub mod de;
+pub mod files;
 pub mod interop;
 pub mod plot;
 pub mod rng;

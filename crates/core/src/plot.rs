@@ -124,7 +124,7 @@ fn save<F: Figure>(path: &Path, fig: &F) -> Result<(), PlotError> {
                 fig.draw(root).map_err(draw_err(path))?;
             }
             let img = image::RgbImage::from_raw(W, H, buf).expect("buffer sized for the image");
-            img.save(path).map_err(|e| match e {
+            crate::files::write_png(path, &img).map_err(|e| match e {
                 image::ImageError::IoError(e) => io(e),
                 other => draw_err(path)(other),
             })
@@ -135,7 +135,7 @@ fn save<F: Figure>(path: &Path, fig: &F) -> Result<(), PlotError> {
                 let root = SVGBackend::with_string(&mut s, (W, H)).into_drawing_area();
                 fig.draw(root).map_err(draw_err(path))?;
             }
-            std::fs::write(path, s).map_err(io)
+            crate::files::write_atomic(path, s.as_bytes()).map_err(io)
         }
     }
 }

@@ -49,10 +49,21 @@ impl DatasetLayout {
     pub fn prepare(&self) -> Result<(), DatasetError> {
         let dir = self.scenes_dir();
         std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
-        let probe = dir.join(format!(".write-test-{}", writer_tag()));
+        let probe = dir.join(format!(".write-test-{}", std::process::id()));
         std::fs::write(&probe, b"")
             .map_err(|e| io_err(&self.root, format!("not writable: {e}")))?;
-        std::fs::remove_file(&probe).map_err(|e| io_err(&probe, e))
+        std::fs::remove_file(&probe).map_err(|e| io_err(&probe, e))?;
+        self.remove_stale_temps();
+        Ok(())
+    }
+
+    /// Removes the temporary files that writers killed on this machine left where
+    /// whole-dataset files are written: the root, `coco/` and the report's figures. (Scene
+    /// files are written in partial folders, which [`DatasetLayout::begin_scene`] clears.)
+    pub fn remove_stale_temps(&self) {
+        for d in ["", "coco", "report_files"] {
+            ballast_core::files::remove_stale_temps(&self.root.join(d));
+        }
     }
 
     /// Claims scene `id` for this process: an exclusive advisory lock on `.locks/<id>.lock`
@@ -127,45 +138,48 @@ fn sync_dir(dir: &Path) {
     }
 }
 
-/// A name part unique to this write among every process on every node sharing the dataset:
-/// array tasks on different nodes of a cluster may have the same process id.
-fn writer_tag() -> String {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .unwrap_or_default();
-    let host: String = host
-        .trim()
-        .chars()
-        .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
-        .collect();
-    format!(
-        "{host}-{}-{}",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    )
-}
-
 /// Writes `bytes` to `path` through a temporary file and a rename, so the file is never seen
-/// half written.
+/// half written ([`ballast_core::files::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", writer_tag()));
-    if let Err(e) = std::fs::write(&tmp, bytes) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_err(path, e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+    ballast_core::files::write_atomic(path, bytes).map_err(|e| io_err(path, e))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn prepare_removes_what_a_killed_writer_of_this_machine_left() {
+        let d = tempfile::tempdir().unwrap();
+        let l = DatasetLayout::new(d.path().join("ds"));
+        l.prepare().unwrap();
+        // A write of dataset.json through the shared helper, killed before its rename, leaves
+        // a temporary named like this one's but with a process id no process has.
+        write_atomic(&l.root.join("dataset.json"), b"{}").unwrap();
+        let host: String = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .unwrap_or_default()
+            .trim()
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
+            .collect();
+        std::fs::create_dir_all(l.root.join("coco")).unwrap();
+        let stale = [
+            l.root
+                .join(format!(".dataset.json.tmp-{host}-{}-3", u32::MAX)),
+            l.root
+                .join(format!("coco/.annotations.json.tmp-{host}-{}-1", u32::MAX)),
+        ];
+        for p in &stale {
+            std::fs::write(p, b"half").unwrap();
+        }
+        l.prepare().unwrap();
+        if Path::new("/proc/self").exists() {
+            for p in &stale {
+                assert!(!p.exists(), "{} left", p.display());
+            }
+        }
+        assert_eq!(std::fs::read(l.root.join("dataset.json")).unwrap(), b"{}");
+    }
 
     #[test]
     fn a_scene_appears_only_when_committed() {

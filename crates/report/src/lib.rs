@@ -715,7 +715,8 @@ figcaption{{font-size:.85em;color:#555}}</style></head><body>\n<h1>{}</h1>\n<p>{
         html.push_str("</div>\n");
     }
     html.push_str("</body></html>\n");
-    std::fs::write(out, html).map_err(io(out))?;
+    // Through a rename: a finalize killed here, or a full disk, leaves the old page whole.
+    ballast_core::files::write_atomic(out, html.as_bytes()).map_err(io(out))?;
     Ok(ReportFiles {
         html: out.to_path_buf(),
         figures,
@@ -769,7 +770,7 @@ fn thumbnail(rgb: &Path, instance: Option<&Path>, out: &Path) -> Result<(), Repo
     let tw = THUMB_W.min(w.max(1));
     let th = ((h as u64 * tw as u64) / w.max(1) as u64).max(1) as u32;
     let small = image::imageops::resize(&img, tw, th, image::imageops::FilterType::Triangle);
-    small.save(out).map_err(|e| invalid(out, e.to_string()))
+    ballast_core::files::write_png(out, &small).map_err(|e| invalid(out, e.to_string()))
 }
 
 /// The centre [`CROP`] x [`CROP`] pixels (or the whole image, if smaller) of `raw` and of
@@ -802,7 +803,7 @@ fn side_by_side(raw: &Path, denoised: &Path, out: &Path) -> Result<(), ReportErr
         let crop = image::imageops::crop_imm(img, x0, y0, cw, ch).to_image();
         image::imageops::replace(&mut pair, &crop, dx as i64, 0);
     }
-    pair.save(out).map_err(|e| invalid(out, e.to_string()))
+    ballast_core::files::write_png(out, &pair).map_err(|e| invalid(out, e.to_string()))
 }
 
 /// A fouling index with at most two decimals and no trailing zeros (7, 7.01, 23.5).

@@ -1,0 +1,245 @@
+//! Writing a file so that a reader, a crash or a full disk never leaves it half written, and
+//! pinning a file that several processes (shards of one dataset) may create at once.
+//!
+//! Temporary files are siblings named `.<name>.tmp-<host>-<pid>-<n>`: unique among processes
+//! on every node sharing the folder, and recognisable, so that a later run on the same node
+//! can remove the ones a killed process left ([`remove_stale_temps`]).
+
+use std::io::{ErrorKind, Write};
+use std::path::{Path, PathBuf};
+
+/// This machine's host name as it appears in temporary names: letters, digits and `-` only.
+fn host() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    host.trim()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
+        .collect()
+}
+
+/// A name part unique to this write among every process on every node sharing the folder:
+/// array tasks on different nodes of a cluster may have the same process id.
+fn writer_tag() -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    format!(
+        "{}-{}-{}",
+        host(),
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// The temporary sibling a write of `path` goes through.
+fn temp_for(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{}", writer_tag()))
+}
+
+/// Writes `bytes` to a new temporary sibling of `path`, flushed to the disk; removes it again
+/// when that fails (a full disk).
+fn write_temp(path: &Path, bytes: &[u8]) -> std::io::Result<PathBuf> {
+    let tmp = temp_for(path);
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        // Without it a power loss after the rename can leave an empty file under the name.
+        f.sync_all()
+    });
+    match written {
+        Ok(()) => Ok(tmp),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so the file is never seen
+/// half written and an interrupted write leaves the old file as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = write_temp(path, bytes)?;
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+/// Encodes `img` as PNG and writes it with [`write_atomic`]: a figure is never left half
+/// written, and an interrupted rewrite keeps the old one.
+pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), image::ImageError> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )?;
+    write_atomic(path, &bytes).map_err(image::ImageError::IoError)
+}
+
+/// What [`pin`] found.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Pinned {
+    /// `path` did not exist; this call created it with the bytes given.
+    Created,
+    /// `path` was there (written by an earlier run or by another process at the same time);
+    /// its bytes, for the caller to compare.
+    Existing(Vec<u8>),
+}
+
+/// Creates `path` with `bytes` unless it exists, in one step: of several processes pinning
+/// the same file at once exactly one creates it, and every other one reads what that one
+/// wrote, whole. (A read-then-write would let two processes each write their own.)
+pub fn pin(path: &Path, bytes: &[u8]) -> std::io::Result<Pinned> {
+    match std::fs::read(path) {
+        Ok(old) => return Ok(Pinned::Existing(old)),
+        Err(e) if e.kind() == ErrorKind::NotFound => {}
+        Err(e) => return Err(e),
+    }
+    let tmp = write_temp(path, bytes)?;
+    // A hard link fails when the name exists, where a rename would replace it.
+    let linked = std::fs::hard_link(&tmp, path);
+    let _ = std::fs::remove_file(&tmp);
+    match linked {
+        Ok(()) => Ok(Pinned::Created),
+        Err(e) if e.kind() == ErrorKind::AlreadyExists => std::fs::read(path).map(Pinned::Existing),
+        // Filesystems without hard links: an exclusive create, then the bytes. Another process
+        // can then see the file before its bytes, so it is a fallback only.
+        Err(_) => match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+        {
+            Ok(mut f) => {
+                f.write_all(bytes)?;
+                f.sync_all()?;
+                Ok(Pinned::Created)
+            }
+            Err(e) if e.kind() == ErrorKind::AlreadyExists => {
+                std::fs::read(path).map(Pinned::Existing)
+            }
+            Err(e) => Err(e),
+        },
+    }
+}
+
+/// Removes the temporary files in `dir` that processes of this machine left when they were
+/// killed mid-write: those whose process is gone. Other machines' files are left alone (their
+/// processes may still be writing); so is everything else. Best effort: returns how many were
+/// removed.
+pub fn remove_stale_temps(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let prefix = format!("{}-", host());
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(tag) = name
+            .strip_prefix('.')
+            .and_then(|n| n.split_once(".tmp-"))
+            .map(|(_, tag)| tag)
+        else {
+            continue;
+        };
+        let Some(pid) = tag
+            .strip_prefix(&prefix)
+            .and_then(|rest| rest.split('-').next())
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
+        // Without /proc nothing can be known to be dead: keep everything.
+        if !alive
+            && Path::new("/proc/self").exists()
+            && e.file_type().is_ok_and(|t| t.is_file())
+            && std::fs::remove_file(e.path()).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_atomic_write_replaces_the_file_and_leaves_no_temporary() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.json");
+        write_atomic(&p, b"one").unwrap();
+        write_atomic(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+        // A rename onto a folder fails; its temporary goes too.
+        let folder = d.path().join("b.json");
+        std::fs::create_dir(&folder).unwrap();
+        assert!(write_atomic(&folder, b"x").is_err());
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn pin_creates_once_and_then_reports_what_is_there() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("config.toml");
+        assert_eq!(pin(&p, b"seed = 3\n").unwrap(), Pinned::Created);
+        assert_eq!(
+            pin(&p, b"seed = 4\n").unwrap(),
+            Pinned::Existing(b"seed = 3\n".to_vec())
+        );
+        assert_eq!(std::fs::read(&p).unwrap(), b"seed = 3\n");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn pins_racing_from_many_threads_agree_on_one_winner() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("config.toml");
+        let results: Vec<Pinned> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..8)
+                .map(|i| {
+                    let p = &p;
+                    s.spawn(move || pin(p, format!("seed = {i}\n").as_bytes()).unwrap())
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        let on_disk = std::fs::read(&p).unwrap();
+        assert_eq!(results.iter().filter(|r| **r == Pinned::Created).count(), 1);
+        for r in &results {
+            if let Pinned::Existing(b) = r {
+                assert_eq!(b, &on_disk);
+            }
+        }
+    }
+
+    #[test]
+    fn only_dead_local_writers_temporaries_are_swept() {
+        let d = tempfile::tempdir().unwrap();
+        // No process has the largest pid; this one is alive; another host's is unknown.
+        let dead = format!(".dataset.json.tmp-{}-{}-0", host(), u32::MAX);
+        let live = format!(".dataset.json.tmp-{}-{}-0", host(), std::process::id());
+        let other = ".dataset.json.tmp-elsewhere9-1-0".to_string();
+        for n in [&dead, &live, &other, &"dataset.json".to_string()] {
+            std::fs::write(d.path().join(n), b"x").unwrap();
+        }
+        let swept = remove_stale_temps(d.path());
+        let mut left: Vec<String> = std::fs::read_dir(d.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        if Path::new("/proc/self").exists() {
+            assert_eq!(swept, 1);
+            let mut want = vec![live, other, "dataset.json".to_string()];
+            want.sort();
+            assert_eq!(left, want);
+        }
+    }
+}
