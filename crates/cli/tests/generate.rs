@@ -307,6 +307,64 @@ fn two_shards_plus_finalize_equal_one_unsharded_run() {
 }
 
 #[test]
+fn a_gradation_file_or_library_changed_between_shards_is_refused() {
+    // config.toml names a gradation file and a library folder by path: editing either between
+    // two runs into one dataset would mix scenes of two inputs under one config.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let site = d.join("site.toml");
+    std::fs::write(&site, "clean = \"fi7\"\nfouled_to_fi = 10\n").unwrap();
+    for (lib, seed) in [("lib5", "5"), ("lib6", "6")] {
+        let o = bin()
+            .args(["shapes", "build", "--count", "4", "--seed", seed, "--out"])
+            .arg(d.join(lib))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let tiny = common::TINY.replace(
+        "gradations = [\"fi7\", \"fi39\"]",
+        "gradations = [\"site.toml\", \"fi39\"]",
+    );
+    let tiny = tiny.replace(
+        "[library]\ncount = 12\nseed = 5\n",
+        "[library]\nsource = \"lib\"\n",
+    );
+    assert!(tiny.contains("site.toml") && tiny.contains("source = \"lib\""));
+    let cfg = d.join("t.toml");
+    std::fs::write(&cfg, tiny).unwrap();
+    let use_lib = |name: &str| {
+        let _ = std::fs::remove_file(d.join("lib"));
+        std::os::unix::fs::symlink(d.join(name), d.join("lib")).unwrap();
+    };
+    let refused = |o: std::process::Output, what: &[&str]| {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "accepted: {err}");
+        assert!(what.iter().all(|w| err.contains(w)), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    };
+    let out = d.join("ds");
+    use_lib("lib5");
+    ok(&generate(&cfg, &out, &["--shard", "0/2"]));
+    std::fs::write(&site, "clean = \"fi7\"\nfouled_to_fi = 25\n").unwrap();
+    refused(
+        generate(&cfg, &out, &["--shard", "1/2"]),
+        &["inputs.json", "gradations[0] 'site.toml'"],
+    );
+    std::fs::write(&site, "clean = \"fi7\"\nfouled_to_fi = 10\n").unwrap();
+    use_lib("lib6");
+    refused(
+        generate(&cfg, &out, &["--shard", "1/2"]),
+        &["inputs.json", "the library (lib: 4 shapes"],
+    );
+    assert!(!out.join("scenes/s00001-fi39").exists());
+    // With both restored, the second shard runs and the dataset finalizes.
+    use_lib("lib5");
+    ok(&generate(&cfg, &out, &["--shard", "1/2"]));
+    assert!(out.join("dataset.json").is_file());
+}
+
+#[test]
 fn adaptive_sampling_gives_the_same_bytes_at_one_and_two_threads_and_in_two_shards() {
     // 8 spp with a test after every 4 samples, so pixels do stop at different counts.
     let dir = tempfile::tempdir().unwrap();
@@ -523,6 +581,22 @@ fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("a-file") && !err.contains("panicked"), "{err}");
+    // A folder holding another tool's config.toml is refused before anything is written there.
+    let foreign = dir.path().join("foreign");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("config.toml"), "[tool]\nname = \"other\"\n").unwrap();
+    let o = generate(&tiny_config(dir.path(), ""), &foreign, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("config.toml"), "{err}");
+    let names: Vec<_> = std::fs::read_dir(&foreign)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        names,
+        ["config.toml"],
+        "a refused run wrote into the folder"
+    );
 }
 
 #[test]

@@ -13,11 +13,12 @@ use serde::Serialize;
 
 use crate::config::{Config, ConfigError};
 use crate::finalize::{finalize, Table2Row};
-use crate::layout::{write_atomic, DatasetLayout};
+use crate::layout::DatasetLayout;
 use crate::run::{run_scenes, SceneOutcome};
 use crate::scene::{generate_scene, SceneSummary};
 use crate::shard::Shard;
 use crate::DatasetError;
+use ballast_core::files::Pinned;
 
 /// Where the config comes from.
 #[derive(Debug, Clone)]
@@ -270,17 +271,122 @@ fn gradation_error(request: &GenerateRequest, i: usize, e: GradingError) -> Gene
 }
 
 /// Writes the resolved config, or checks that a dataset already there was made with the
-/// same one (resuming or sharding with another config would mix incompatible scenes).
+/// same one (resuming or sharding with another config would mix incompatible scenes). Of two
+/// runs starting at once, one writes it and the other compares against that.
 fn pin_config(layout: &DatasetLayout, c: &Config) -> Result<(), GenerateError> {
     let path = layout.root.join("config.toml");
-    match std::fs::read_to_string(&path) {
-        Ok(old) => same_config(&path, &old, c),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            write_atomic(&path, c.to_toml().as_bytes())?;
-            Ok(())
-        }
+    match ballast_core::files::pin(&path, c.to_toml().as_bytes()) {
+        Ok(Pinned::Created) => Ok(()),
+        Ok(Pinned::Existing(old)) => same_config(&path, &String::from_utf8_lossy(&old), c),
         Err(e) => Err(GenerateError::Other(format!("{}: {e}", path.display()))),
     }
+}
+
+/// The file pinning what `config.toml` names by path only: gradation files and a library
+/// folder can change between two runs into one dataset while the config's text does not.
+pub const INPUTS_FILE: &str = "inputs.json";
+
+/// The contents `config.toml` refers to, as [`INPUTS_FILE`] records them.
+#[derive(Debug, Serialize, serde::Deserialize, PartialEq)]
+struct Inputs {
+    /// Each of the config's gradations, resolved (a preset's table or a file's).
+    gradations: Vec<Gradation>,
+    /// The shape library: where from, how many shapes, a checksum of their meshes.
+    library: LibraryPrint,
+}
+
+/// A shape library's fingerprint.
+#[derive(Debug, Serialize, serde::Deserialize, PartialEq)]
+struct LibraryPrint {
+    source: String,
+    shapes: usize,
+    /// CRC-32 of every shape's name, mesh and hull, in order: meant to catch an edited or
+    /// replaced library, not tampering.
+    crc32: String,
+}
+
+fn library_print(source: &str, lib: &ballast_shapes::Library) -> LibraryPrint {
+    let mut h = crc32fast::Hasher::new();
+    for s in &lib.shapes {
+        h.update(s.name.as_bytes());
+        for m in [&s.mesh, &s.hull] {
+            h.update(&(m.vertices.len() as u64).to_le_bytes());
+            for v in &m.vertices {
+                for x in v {
+                    h.update(&x.to_le_bytes());
+                }
+            }
+            for t in &m.triangles {
+                for i in t {
+                    h.update(&i.to_le_bytes());
+                }
+            }
+        }
+    }
+    LibraryPrint {
+        source: source.to_owned(),
+        shapes: lib.shapes.len(),
+        crc32: format!("{:08x}", h.finalize()),
+    }
+}
+
+/// Writes [`INPUTS_FILE`], or checks that the gradations and library are the ones the dataset
+/// there was made with. A dataset from before the file existed gets it now.
+fn pin_inputs(
+    layout: &DatasetLayout,
+    c: &Config,
+    gradations: &[Gradation],
+    library: &ballast_shapes::Library,
+) -> Result<(), GenerateError> {
+    let path = layout.root.join(INPUTS_FILE);
+    let inputs = Inputs {
+        gradations: gradations.to_vec(),
+        library: library_print(&c.library.source, library),
+    };
+    let mut text = serde_json::to_string_pretty(&inputs)
+        .map_err(|e| GenerateError::Other(format!("{}: {e}", path.display())))?;
+    text.push('\n');
+    let old = match ballast_core::files::pin(&path, text.as_bytes()) {
+        Ok(Pinned::Created) => return Ok(()),
+        Ok(Pinned::Existing(old)) if old == text.as_bytes() => return Ok(()),
+        Ok(Pinned::Existing(old)) => old,
+        Err(e) => return Err(GenerateError::Other(format!("{}: {e}", path.display()))),
+    };
+    let what = match serde_json::from_slice::<Inputs>(&old) {
+        Err(e) => format!("it is not an inputs file this tool wrote ({e})"),
+        Ok(was) => {
+            let changed: Vec<String> = c
+                .gradations
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| was.gradations.get(i) != gradations.get(i))
+                .map(|(i, g)| match g {
+                    GradationSpec::Named(n) => format!("gradations[{i}] '{n}'"),
+                    GradationSpec::Table(_) => format!("gradations[{i}]"),
+                })
+                .chain((was.library != inputs.library).then(|| {
+                    format!(
+                        "the library ({}: {} shapes, crc32 {} there, {} shapes, crc32 {} now)",
+                        c.library.source,
+                        was.library.shapes,
+                        was.library.crc32,
+                        inputs.library.shapes,
+                        inputs.library.crc32
+                    )
+                }))
+                .collect();
+            if changed.is_empty() {
+                "its record differs from this run's".into()
+            } else {
+                format!("changed since: {}", changed.join(", "))
+            }
+        }
+    };
+    Err(GenerateError::Other(format!(
+        "{}: this dataset was made from other gradation or library files than the config names \
+         now ({what}); restore them, or use a new --out folder",
+        path.display()
+    )))
 }
 
 /// Refuses `c` unless it is the config pinned at `path` (whose text is `old`).
@@ -324,26 +430,37 @@ fn finalize_config(
 }
 
 /// Where the config on disk (`old`) and the one asked for (`new`), both as
-/// [`Config::to_toml`] writes them, first differ: the key's line in each, under its section.
+/// [`Config::to_toml`] writes them, first differ: the first key (in sorted order) whose
+/// value differs, or that only one of them sets.
 fn first_difference(old: &str, new: &str) -> String {
     if toml::from_str::<Config>(old).is_err() {
         return "the file there is not a config this tool wrote".into();
     }
-    let (mut section, mut a, mut b) = (String::new(), old.lines(), new.lines());
-    loop {
-        match (a.next(), b.next()) {
-            (Some(x), Some(y)) if x == y => {
-                if x.starts_with('[') {
-                    section = format!("{x} ");
-                }
-            }
-            (None, None) => return "they differ in layout only".into(),
-            (x, y) => {
-                let show = |l: Option<&str>| l.map_or("nothing".to_string(), |l| format!("`{l}`"));
-                return format!("{section}there: {}, asked: {}", show(x), show(y));
-            }
+    match (old.parse::<toml::Table>(), new.parse::<toml::Table>()) {
+        (Ok(a), Ok(b)) => {
+            table_difference("", &a, &b).unwrap_or_else(|| "they differ in layout only".into())
         }
+        _ => "the file there is not a config this tool wrote".into(),
     }
+}
+
+fn table_difference(at: &str, a: &toml::Table, b: &toml::Table) -> Option<String> {
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    keys.into_iter().find_map(|k| {
+        let key = if at.is_empty() {
+            k.clone()
+        } else {
+            format!("{at}.{k}")
+        };
+        let show = |v: Option<&toml::Value>| v.map_or("not set".to_string(), |v| format!("`{v}`"));
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                table_difference(&key, x, y)
+            }
+            (x, y) if x == y => None,
+            (x, y) => Some(format!("`{key}` there: {}, asked: {}", show(x), show(y))),
+        }
+    })
 }
 
 /// What the manifest records about the run besides the scenes.
@@ -363,10 +480,12 @@ fn finish(
     ids: &[String],
     c: &Config,
 ) -> Result<Vec<Table2Row>, GenerateError> {
+    layout.remove_stale_temps();
     let table = finalize(layout, ids, manifest_extra(c))?;
     let page = layout.root.join("report.html");
+    // Every report error names its file already.
     ballast_report::write_report(&layout.root, &page)
-        .map_err(|e| GenerateError::Other(format!("{}: {e}", page.display())))?;
+        .map_err(|e| GenerateError::Other(e.to_string()))?;
     Ok(table)
 }
 
@@ -420,10 +539,15 @@ pub fn generate(
         .enumerate()
         .map(|(i, g)| g.resolve(&base).map_err(|e| gradation_error(request, i, e)))
         .collect::<Result<_, _>>()?;
-    layout.prepare()?;
+    // Nothing is written into a folder that turns out to be another dataset's (or no
+    // dataset's) before the pins are checked.
+    std::fs::create_dir_all(&layout.root)
+        .map_err(|e| GenerateError::Other(format!("{}: {e}", layout.root.display())))?;
     pin_config(&layout, &config)?;
     let t0 = Instant::now();
     let library = crate::saved::library_for(&config, &base).map_err(GenerateError::Other)?;
+    pin_inputs(&layout, &config, &gradations, &library)?;
+    layout.prepare()?;
     let owned = (0..ids.len() as u64).filter(|&i| shard.owns(i)).count();
     progress.note(&format!(
         "generating {owned} of {} scenes (shard {shard}) into {} with {} shapes",
@@ -517,6 +641,27 @@ pub fn set_threads(threads: usize) -> Result<(), GenerateError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_difference_names_the_key_and_both_values() {
+        let old = Config::default();
+        let mut new = old.clone();
+        new.render.spp += 1;
+        assert_eq!(
+            first_difference(&old.to_toml(), &new.to_toml()),
+            format!(
+                "`render.spp` there: `{}`, asked: `{}`",
+                old.render.spp, new.render.spp
+            )
+        );
+        // A key only one side writes (it was once a blank line against the key).
+        let mut new = old.clone();
+        new.render.noise_threshold = Some(0.1);
+        assert_eq!(
+            first_difference(&old.to_toml(), &new.to_toml()),
+            "`render.noise_threshold` there: not set, asked: `0.1`"
+        );
+    }
 
     fn dict_error(value: serde_json::Value) -> String {
         let source = ConfigSource::Value {
