@@ -46,8 +46,10 @@ pub fn relative_file_name(file: &Path, dir: &Path) -> String {
 /// dataset folder (`scenes/<id>/rgb_sun.png`): tools that join every `file_name` to one image
 /// root (Detectron2, MMDetection, FiftyOne) are given `<dataset>` and meet no `..`, which some
 /// refuse. So a COCO file directly inside a folder named `coco` has that folder's parent as
-/// its image root, and any other COCO file its own folder. The rule is lexical, so writers
-/// (merge, split, imports) and readers agree before any image exists.
+/// its image root; so does a scene's own `coco.json` (`<dataset>/scenes/<id>/coco.json`, the
+/// part `finalize` collects, names the same paths); any other COCO file has its own folder.
+/// The rule is lexical, so writers (merge, split, imports) and readers agree before any image
+/// exists.
 pub fn image_root(coco_file: &Path) -> PathBuf {
     let dir = match coco_file.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
@@ -55,11 +57,19 @@ pub fn image_root(coco_file: &Path) -> PathBuf {
         None if coco_file.has_root() => coco_file.to_path_buf(),
         _ => PathBuf::from("."),
     };
+    let parent_or_here = |d: &Path| match d.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let scenes = dir
+        .parent()
+        .filter(|s| s.file_name().is_some_and(|n| n == "scenes"));
     if dir.file_name().is_some_and(|n| n == "coco") {
-        match dir.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        }
+        parent_or_here(&dir)
+    } else if let Some(scenes) =
+        scenes.filter(|_| coco_file.file_name().is_some_and(|n| n == "coco.json"))
+    {
+        parent_or_here(scenes)
     } else {
         dir
     }
@@ -109,6 +119,24 @@ mod tests {
         assert_eq!(image_root(Path::new("train.json")), PathBuf::from("."));
         assert_eq!(image_root(Path::new("/")), PathBuf::from("/"));
         assert_eq!(image_root(Path::new("/coco/a.json")), PathBuf::from("/"));
+        // A scene's own part names images as the dataset's file does; other files in a
+        // scene folder, or a coco.json elsewhere, keep their own folder.
+        assert_eq!(
+            image_root(Path::new("/d/ds/scenes/s00000-fi7/coco.json")),
+            PathBuf::from("/d/ds")
+        );
+        assert_eq!(
+            image_root(Path::new("scenes/s0/coco.json")),
+            PathBuf::from(".")
+        );
+        assert_eq!(
+            image_root(Path::new("/d/ds/scenes/s0/other.json")),
+            PathBuf::from("/d/ds/scenes/s0")
+        );
+        assert_eq!(
+            image_root(Path::new("/d/x/coco.json")),
+            PathBuf::from("/d/x")
+        );
         let root = image_root(Path::new("/d/ds/coco/annotations.json"));
         assert_eq!(
             relative_file_name(Path::new("/d/ds/scenes/s0/rgb_sun.png"), &root),
