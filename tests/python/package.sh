@@ -50,3 +50,6 @@ BALLAST_CLI="$PWD/target/debug/ballast-synth" "$venv/bin/python" -m pytest -q -p
 # own sources; settings in pyproject.toml ([tool.mypy], strict).
 "$venv/bin/mypy" --cache-dir target/py/mypy-cache experiments/table3/train.py crates/python/examples/quickstart.py
 "$venv/bin/mypy" --cache-dir target/py/mypy-cache crates/python/python/ballast_synth
+# The stubs against the installed native module: a function added to one and not the other
+# fails here.
+"$venv/bin/python" -m mypy.stubtest --mypy-config-file pyproject.toml ballast_synth

@@ -77,7 +77,17 @@ fn eval_cli_equals_pycocotools_on_every_case_and_takes_maxima_over_files() {
         }
         let v = eval_json(&args);
         let stats = &v["files"][0]["stats"];
-        for (i, n) in NAMES.iter().enumerate() {
+        // The recalls are named by the case's limits (AR300 for 300), not 1/10/100.
+        let limits: Vec<&str> = md.split(',').collect();
+        let names: Vec<String> = NAMES
+            .iter()
+            .enumerate()
+            .map(|(i, n)| match i {
+                6..=8 => format!("AR{}", limits[i - 6]),
+                _ => n.to_string(),
+            })
+            .collect();
+        for (i, n) in names.iter().enumerate() {
             let (got, exp) = (
                 stats[n].as_f64().unwrap(),
                 want["stats"][i].as_f64().unwrap(),
@@ -89,7 +99,7 @@ fn eval_cli_equals_pycocotools_on_every_case_and_takes_maxima_over_files() {
         }
         let (map, mar) = (
             stats["AP"].as_f64().unwrap(),
-            stats["AR100"].as_f64().unwrap(),
+            stats[&names[8]].as_f64().unwrap(),
         );
         let f1 = v["files"][0]["F1"].as_f64().unwrap();
         assert!((f1 - 2.0 * map * mar / (map + mar)).abs() < 1e-12);

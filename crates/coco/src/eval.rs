@@ -89,10 +89,26 @@ fn linspace(start: f64, stop: f64, num: usize) -> Vec<f64> {
     v
 }
 
-/// The twelve standard numbers, in pycocotools' order.
+/// The twelve standard numbers, in pycocotools' order, at the default `max_dets` (1, 10, 100).
 pub const STAT_NAMES: [&str; 12] = [
     "AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", "AR100", "ARs", "ARm", "ARl",
 ];
+
+/// [`STAT_NAMES`] for the limits `max_dets` (sorted): the three recalls are named by the
+/// limit they were taken at (`AR5` for 5), so a report never calls AR@5 "AR10".
+pub fn stat_names(max_dets: &[usize; 3]) -> Vec<String> {
+    let [a, b, c] = *max_dets;
+    STAT_NAMES
+        .iter()
+        .enumerate()
+        .map(|(i, n)| match i {
+            6 => format!("AR{a}"),
+            7 => format!("AR{b}"),
+            8 => format!("AR{c}"),
+            _ => n.to_string(),
+        })
+        .collect()
+}
 
 /// Result of one evaluation.
 #[derive(Debug, Clone, PartialEq)]

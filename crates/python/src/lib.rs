@@ -6,7 +6,7 @@
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
-use ballast_coco::eval::{evaluate as coco_evaluate, IouType, Params, STAT_NAMES};
+use ballast_coco::eval::{evaluate as coco_evaluate, stat_names, IouType, Params};
 use ballast_coco::types::{load_results, parse_results};
 use ballast_coco::{Dataset as CocoDataset, Segmentation};
 use ballast_dataset::generate::{
@@ -214,10 +214,11 @@ fn evaluate(
             (None, None) => return Err(err("evaluate: give detections (a file or a list)")),
         };
         let s = coco_evaluate(&g, &gt.display().to_string(), &d, &dt_name, &params).map_err(err)?;
-        let stats: serde_json::Map<String, serde_json::Value> = STAT_NAMES
-            .iter()
+        // Pairs, not an object: a serde_json object sorts its keys, and Python makes the
+        // dict in pycocotools' order from them.
+        let stats: Vec<(String, f64)> = stat_names(&params.max_dets)
+            .into_iter()
             .zip(s.stats)
-            .map(|(k, v)| (k.to_string(), serde_json::json!(v)))
             .collect();
         serde_json::to_string(&serde_json::json!({
             "gt": gt.display().to_string(), "dt": dt.map(|p| p.display().to_string()),
@@ -240,7 +241,8 @@ fn read_rgb<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray3
     PyArray1::from_vec(py, img.into_raw()).reshape([h as usize, w as usize, 3])
 }
 
-/// A 16-bit grey PNG (the instance-id pass) as a `(height, width)` uint16 array.
+/// A 16-bit grey PNG (the instance-id pass; an 8-bit one's values as they are) as a
+/// `(height, width)` uint16 array.
 #[pyfunction]
 fn read_gray16<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray2<u16>>> {
     let img = py.detach(|| open_image(&path))?;
@@ -251,9 +253,13 @@ fn read_gray16<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArr
             img.color()
         )));
     }
-    let img = img.to_luma16();
-    let (w, h) = img.dimensions();
-    PyArray1::from_vec(py, img.into_raw()).reshape([h as usize, w as usize])
+    let (w, h) = (img.width(), img.height());
+    // An 8-bit map's values are ids as they are; `to_luma16` would scale them by 257.
+    let ids: Vec<u16> = match img {
+        image::DynamicImage::ImageLuma8(g) => g.into_raw().into_iter().map(u16::from).collect(),
+        other => other.into_luma16().into_raw(),
+    };
+    PyArray1::from_vec(py, ids).reshape([h as usize, w as usize])
 }
 
 /// The first channel of an f32 EXR (depth, heightmap) as a `(height, width)` float32 array.
@@ -304,6 +310,9 @@ fn read_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<MeshArrays<'py>> {
     ))
 }
 
+/// The largest mask `decode_masks` makes: 2^30 pixels (32768 x 32768).
+const MAX_MASK_PIXELS: usize = 1 << 30;
+
 /// The masks of COCO segmentations (a JSON list of RLE or polygon objects) on a `width` x
 /// `height` image, as an `(n, height, width)` uint8 array of 0 / 1.
 #[pyfunction]
@@ -316,7 +325,22 @@ fn decode_masks<'py>(
     let segs: Vec<Segmentation> =
         serde_json::from_str(segmentations_json).map_err(|e| err(format!("segmentations: {e}")))?;
     let n = segs.len();
-    let mut out: Vec<u8> = Vec::with_capacity(n * width as usize * height as usize);
+    // Sizes come from a COCO file: an absurd one is an error, not an overflow or an abort.
+    let pixels = (width as usize)
+        .checked_mul(height as usize)
+        .filter(|&p| p <= MAX_MASK_PIXELS);
+    let Some(pixels) = pixels else {
+        return Err(err(format!(
+            "image size {width}x{height}: at most {MAX_MASK_PIXELS} pixels a mask"
+        )));
+    };
+    let mut out: Vec<u8> = Vec::new();
+    let total = n.checked_mul(pixels);
+    if total.is_none_or(|t| out.try_reserve_exact(t).is_err()) {
+        return Err(err(format!(
+            "{n} masks of {width}x{height}: more memory than this machine gives"
+        )));
+    }
     for (i, s) in segs.iter().enumerate() {
         let rle = s
             .to_rle(width, height)

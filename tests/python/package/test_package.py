@@ -487,3 +487,72 @@ def test_generate_releases_the_gil_while_it_runs(work: Path) -> None:
     t.join()
     assert result["report"]["generated"] == ["s00000-fi7"]
     assert ticks >= 0.1 * result["seconds"] / 0.01, (ticks, result["seconds"])
+
+
+def test_evaluate_stats_follow_cocoeval_and_name_the_recall_limits(datasets: Dict[str, Path]) -> None:
+    """``stats`` is in ``COCOeval.stats`` order with the same values, and the three recalls are
+    named by the limits they were taken at."""
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    gt = datasets["py"] / "coco" / "annotations.json"
+    coco = json.loads(gt.read_text())
+    # Every other annotation found, with a score, so the numbers are not all 1 or -1.
+    dets = [dict(a, score=0.5 + 0.01 * (i % 7)) for i, a in enumerate(coco["annotations"]) if i % 2 == 0]
+    for max_dets in [(1, 10, 100), (1, 5, 20)]:
+        e = ballast_synth.evaluate(gt, dets, max_dets=max_dets)
+        names = ["AP", "AP50", "AP75", "APs", "APm", "APl", *(f"AR{m}" for m in max_dets), "ARs", "ARm", "ARl"]
+        assert list(e["stats"]) == names
+        g = COCO(str(gt))
+        ev = COCOeval(g, g.loadRes(dets), "segm")
+        ev.params.maxDets = list(max_dets)
+        ev.evaluate(), ev.accumulate(), ev.summarize()
+        # pycocotools takes stats[0] at maxDets 100 whatever the limits; we at the largest.
+        same = range(0 if max_dets[2] == 100 else 1, 12)
+        assert [list(e["stats"].values())[i] for i in same] == pytest.approx([ev.stats[i] for i in same], abs=1e-12)
+
+
+def test_readers_take_numpy_ids_and_name_the_faults_of_the_files(
+    datasets: Dict[str, Path], work: Path, tmp_path: Path
+) -> None:
+    """Ids from the masks and point cloud are numpy integers; a damaged file is a BallastError
+    naming it, never a KeyError, an overflow or an aborted process."""
+    ds = Dataset(datasets["py"])
+    s = ds[0]
+    ids = np.unique(s.instance)
+    v, f = s.mesh(ids[ids > 0][0])
+    assert v.shape[1] == 3 and f.dtype == np.uint32
+    assert s.mesh(int(ids[ids > 0][0]))[0].tolist() == v.tolist()
+    assert [x.id for x in ds[0:2]] == ds.scene_ids[:2]
+    with pytest.raises(BallastError, match="must be a str"):
+        ds.scene(Path(ds.scene_ids[0]))  # type: ignore[arg-type]
+    # An 8-bit id map reads as its values.
+    Image.fromarray(np.arange(4, dtype=np.uint8).reshape(1, 4)).save(tmp_path / "l8.png")
+    assert ballast_synth._native.read_gray16(str(tmp_path / "l8.png")).tolist() == [[0, 1, 2, 3]]
+    # Absurd image sizes in a COCO file.
+    for w, h in [(2**32 - 1, 2**32 - 1), (2**31, 2**31), (-1, 4)]:
+        with pytest.raises(BallastError, match="image size|masks of"):
+            ballast_synth.dataset.decode_masks([{"segmentation": {"size": [1, 1], "counts": [1]}}], w, h)
+    # A scene's own coco.json names images from the dataset folder, as the dataset's does.
+    part = datasets["py"] / "scenes" / ds.scene_ids[0] / "coco.json"
+    assert ballast_synth.image_root(part) == datasets["py"]
+    # Records with keys missing.
+    broken = tmp_path / "broken"
+    shutil.copytree(datasets["py"], broken)
+    coco_path = broken / "coco" / "annotations.json"
+    coco = json.loads(coco_path.read_text())
+    first = next(im for im in coco["images"] if im["scene"] == ds.scene_ids[0])
+    for a in coco["annotations"]:
+        if a["image_id"] == first["id"]:
+            del a["segmentation"]
+    coco_path.write_text(json.dumps(coco))
+    with pytest.raises(BallastError, match="annotations.json.*segmentation"):
+        Dataset(broken)[0].masks(first["lighting"])
+    del first["lighting"]
+    coco_path.write_text(json.dumps(coco))
+    with pytest.raises(BallastError, match="annotations.json.*lighting"):
+        Dataset(broken)[0].lightings
+    # A dataset whose scenes are still being made says what is missing.
+    (broken / "dataset.json").unlink()
+    with pytest.raises(BallastError, match="not finalized"):
+        Dataset(broken)

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use ballast_coco::eval::{evaluate, IouType, Params, Summary, STAT_NAMES};
+use ballast_coco::eval::{evaluate, stat_names, IouType, Params, Summary};
 use ballast_coco::types::load_results;
 use ballast_coco::Dataset;
 use serde_json::json;
@@ -97,11 +97,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let files: Vec<_> = results
             .iter()
             .map(|(n, s)| {
-                let stats: serde_json::Map<String, serde_json::Value> = STAT_NAMES
-                    .iter()
-                    .zip(s.stats)
-                    .map(|(k, v)| (k.to_string(), json!(v)))
-                    .collect();
+                let stats: serde_json::Map<String, serde_json::Value> =
+                    stat_names(&params.max_dets)
+                        .into_iter()
+                        .zip(s.stats)
+                        .map(|(k, v)| (k.to_string(), json!(v)))
+                        .collect();
                 json!({"dt": n, "stats": stats, "mAP": s.map(), "mAR": s.mar(), "F1": s.f1})
             })
             .collect();

@@ -11,7 +11,9 @@ import json
 import math
 import operator
 import os
-from typing import Any, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Mapping, Optional, Sequence, SupportsIndex, Tuple, Union
+
+import numpy as np
 
 from . import _native
 from ._native import BallastError
@@ -38,17 +40,17 @@ def generate(
     config: Union[None, PathLike, Mapping[str, Any]] = None,
     out: PathLike = "ballast-dataset",
     *,
-    scenes: Optional[int] = None,
-    seed: Optional[int] = None,
-    fi: Optional[Sequence[int]] = None,
-    resolution: Optional[int] = None,
-    spp: Optional[int] = None,
+    scenes: Optional[SupportsIndex] = None,
+    seed: Optional[SupportsIndex] = None,
+    fi: Union[None, Sequence[SupportsIndex], "np.ndarray[Any, Any]"] = None,
+    resolution: Optional[SupportsIndex] = None,
+    spp: Optional[SupportsIndex] = None,
     noise_threshold: Optional[float] = None,
     denoised: Optional[bool] = None,
     compact_meshes: Optional[bool] = None,
     shard: Optional[str] = None,
-    shards: Optional[int] = None,
-    threads: Optional[int] = None,
+    shards: Optional[SupportsIndex] = None,
+    threads: Optional[SupportsIndex] = None,
     progress: bool = True,
     finalize: bool = False,
 ) -> dict[str, Any]:
@@ -74,15 +76,10 @@ def generate(
     """
     # Checked here so a bad count is a BallastError naming its keyword, not a conversion's
     # OverflowError or TypeError naming none. numpy integers are whole numbers too.
-    scenes = _whole("scenes", scenes, 2**32)
-    seed = _whole("seed", seed, 2**64)
-    resolution = _whole("resolution", resolution, 2**32)
-    spp = _whole("spp", spp, 2**32)
-    shards = _whole("shards", shards, 2**32)
-    threads = _whole("threads", threads, 2**64)
+    fis: Optional[list[int]] = None
     if fi is not None:
         try:
-            fi = [_whole("fi", v, 2**32) for v in fi]
+            fis = [_whole_given("fi", v, 2**32) for v in fi]
         except BallastError:
             raise BallastError(f"fi={list(fi)!r}: each must be a whole fouling index, e.g. 7 or 39") from None
     kwargs: dict[str, Any] = {}
@@ -92,17 +89,17 @@ def generate(
         kwargs["config_path"] = os.fspath(config)
     report = _native.generate(
         os.fspath(out),
-        scenes=scenes,
-        fi=fi,
-        seed=seed,
-        resolution=resolution,
-        spp=spp,
+        scenes=_whole("scenes", scenes, 2**32),
+        fi=fis,
+        seed=_whole("seed", seed, 2**64),
+        resolution=_whole("resolution", resolution, 2**32),
+        spp=_whole("spp", spp, 2**32),
         noise_threshold=noise_threshold,
         denoised=denoised,
         compact_meshes=compact_meshes,
         shard=shard,
-        shards=shards,
-        threads=threads,
+        shards=_whole("shards", shards, 2**32),
+        threads=_whole("threads", threads, 2**64),
         progress=progress,
         finalize=finalize,
         **kwargs,
@@ -111,11 +108,14 @@ def generate(
     return result
 
 
-def _whole(name: str, value: Any, top: int) -> Any:
+def _whole(name: str, value: Any, top: int) -> Optional[int]:
     """``value`` as a Python int in ``0..top``, or ``None``; anything else is a
     :class:`BallastError` naming the keyword."""
-    if value is None:
-        return None
+    return None if value is None else _whole_given(name, value, top)
+
+
+def _whole_given(name: str, value: Any, top: int) -> int:
+    """:func:`_whole` of a value that is there."""
     try:
         if isinstance(value, bool):
             raise TypeError
@@ -161,9 +161,11 @@ def _plain(value: Any, what: str, path: str = "") -> Any:
 
 
 def morph(path: PathLike, unit: str = "m") -> dict[str, Any]:
-    """Morphology of a mesh file (PLY, STL, OBJ), lengths in ``unit`` (mm, cm, m, in): volume,
-    area, equivalent diameter, Feret box a <= b <= c, flatness-elongation ratio, sphericity,
-    angularity and convexity, as ``ballast-synth morph --json`` reports it."""
+    """Morphology of a mesh file (PLY, STL, OBJ) whose coordinates are in ``unit`` (mm, cm, m,
+    in; lengths are reported in it too): volume, area, equivalent diameter, Feret box
+    a <= b <= c, flatness-elongation ratio, sphericity, angularity and convexity, the fields
+    of ``ballast-synth morph --json``. The default is metres, the unit of the meshes a dataset
+    writes; the command line's ``--unit`` defaults to mm, the unit of laser scans."""
     result: dict[str, Any] = json.loads(_native.morph(os.fspath(path), unit))
     return result
 
@@ -183,7 +185,10 @@ def evaluate(
     area_rng: Tuple[float, float] = (1024.0, 9216.0),
 ) -> dict[str, Any]:
     """COCO evaluation of detections against the ground-truth file ``gt``, equal to
-    pycocotools' ``COCOeval`` (``stats`` in its order), plus ``mAP``, ``mAR`` and ``F1``.
+    pycocotools' ``COCOeval``: ``stats`` is a dict in the order of ``COCOeval.stats`` (``AP``,
+    ``AP50``, ``AP75``, ``APs``, ``APm``, ``APl``, then the recalls named by ``max_dets``:
+    ``AR1``, ``AR10``, ``AR100`` by default, ``AR5`` for a limit of 5, ``ARs``, ``ARm``,
+    ``ARl``), plus ``mAP``, ``mAR`` and ``F1``.
 
     ``dt`` is a results file or a list of results (pycocotools ``loadRes`` format, numpy
     values allowed; an error names the item, ``detections: [3].bbox: ...``); ``iou_type`` is
@@ -194,4 +199,6 @@ def evaluate(
         items = json.dumps(_plain(list(dt), "detections"))
         text = _native.evaluate(os.fspath(gt), None, iou_type, max_dets, area_rng, dt_json=items)
     result: dict[str, Any] = json.loads(text)
+    # Pairs from the native side, so the dict keeps pycocotools' order.
+    result["stats"] = dict(result["stats"])
     return result

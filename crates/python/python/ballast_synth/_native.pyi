@@ -1,9 +1,27 @@
 """Type stubs of the native module (crates/python/src/lib.rs)."""
 
 import os
+import pathlib
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
+
+__all__ = [
+    "BallastError",
+    "__version__",
+    "decode_masks",
+    "evaluate",
+    "generate",
+    "gradation",
+    "image_root",
+    "morph",
+    "read_exr",
+    "read_gray16",
+    "read_mesh",
+    "read_pointcloud",
+    "read_rgb",
+    "run_cli",
+]
 
 __version__: str
 
@@ -46,4 +64,4 @@ def read_exr(path: str) -> np.ndarray: ...
 def read_pointcloud(path: str) -> Dict[str, np.ndarray]: ...
 def read_mesh(path: str) -> Tuple[np.ndarray, np.ndarray]: ...
 def decode_masks(segmentations_json: str, width: int, height: int) -> np.ndarray: ...
-def image_root(coco_file: Union[str, "os.PathLike[str]"]) -> "os.PathLike[str]": ...
+def image_root(coco_file: Union[str, "os.PathLike[str]"]) -> "pathlib.Path": ...

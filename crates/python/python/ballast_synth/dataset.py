@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import json
+import operator
 import os
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Union, overload
 
 import numpy as np
 
@@ -44,6 +45,17 @@ def _what(e: Exception) -> str:
     return f"no key {e}" if isinstance(e, KeyError) else str(e)
 
 
+def _index(value: Any) -> Optional[int]:
+    """``value`` as a Python int when it is a whole number (an int or a numpy integer, as the
+    masks, the instance map and the point cloud give), else ``None``; bools are not."""
+    if isinstance(value, bool):
+        return None
+    try:
+        return operator.index(value)
+    except TypeError:
+        return None
+
+
 def _annotations_by_image(coco: Any, path: Path) -> Dict[int, List[Dict[str, Any]]]:
     """A COCO file's annotations grouped by ``image_id``, after checking the file has the
     shape of one (``images`` a list, ``annotations`` records with ``image_id``); a file that
@@ -62,7 +74,8 @@ def _annotations_by_image(coco: Any, path: Path) -> Dict[int, List[Dict[str, Any
 def image_root(coco_file: Union[str, "os.PathLike[str]"]) -> Path:
     """The folder the ``file_name``s of a COCO file are relative to: a dataset's
     ``coco/annotations.json`` names images from the dataset folder (``scenes/<id>/rgb_sun.png``,
-    no ``..``); any other COCO file from its own folder. Give this folder to Detectron2,
+    no ``..``), and so does a scene's own ``scenes/<id>/coco.json``; any other COCO file from
+    its own folder. Give this folder to Detectron2,
     MMDetection or FiftyOne as the image root."""
     return Path(_native.image_root(os.fspath(coco_file)))
 
@@ -76,6 +89,7 @@ class Scene:
         self.id = scene_id
         #: The scene folder.
         self.dir = dataset.root / "scenes" / scene_id
+        self._pose_cache: Optional[Dict[int, Dict[str, Any]]] = None
 
     def __repr__(self) -> str:
         return f"Scene({self.id!r})"
@@ -101,12 +115,24 @@ class Scene:
     @property
     def lightings(self) -> List[str]:
         """The lighting names, in the order of the COCO images (e.g. ``sun``, ``overcast``)."""
-        return [str(im["lighting"]) for im in self.images]
+        return [self._lighting(im) for im in self.images]
+
+    def _lighting(self, im: Dict[str, Any]) -> str:
+        try:
+            return str(im["lighting"])
+        except (KeyError, TypeError) as e:
+            raise BallastError(
+                f"{self.dataset.coco_path}: image {im.get('id') if isinstance(im, dict) else im!r} "
+                f"of scene {self.id}: not an image record of this tool ({_what(e)})"
+            ) from None
 
     def _records(self, frame: Optional[int]) -> List[Dict[str, Any]]:
         """The COCO image records of the top view (``frame`` None) or of path frame ``frame``."""
-        if frame is not None and (not isinstance(frame, int) or isinstance(frame, bool)):
-            raise BallastError(f"scene {self.id}: frame={frame!r} must be a frame index (an int)")
+        if frame is not None:
+            index = _index(frame)
+            if index is None:
+                raise BallastError(f"scene {self.id}: frame={frame!r} must be a frame index (an int)")
+            frame = index
         return [
             im
             for im in self.dataset.coco["images"]
@@ -115,14 +141,19 @@ class Scene:
 
     def _image(self, lighting: Optional[str], frame: Optional[int]) -> Dict[str, Any]:
         records = self._records(frame)
+        if not records and frame is None:
+            raise BallastError(
+                f"scene {self.id}: no images in {self.dataset.coco_path}"
+                + ("" if self.id in self.dataset.scene_ids else " (and no such scene in dataset.json)")
+            )
         if not records:
             raise BallastError(f"scene {self.id}: no path frame {frame} (has frames {self.frames})")
-        name = lighting if lighting is not None else str(records[0]["lighting"])
+        name = lighting if lighting is not None else self._lighting(records[0])
         for im in records:
-            if im["lighting"] == name:
+            if self._lighting(im) == name:
                 return im
         raise BallastError(
-            f"scene {self.id}: no image under lighting '{name}' (has {[str(im['lighting']) for im in records]})"
+            f"scene {self.id}: no image under lighting '{name}' (has {[self._lighting(im) for im in records]})"
         )
 
     def rgb(self, lighting: Optional[str] = None, denoised: bool = False, frame: Optional[int] = None) -> np.ndarray:
@@ -131,9 +162,9 @@ class Scene:
         (``rgb_<lighting>_denoised.png``, ``_frame<kkk>`` last for a frame, written when the
         dataset was generated with ``outputs.denoised``)."""
         im = self._image(lighting, frame)
-        name, suffix = str(im["lighting"]), "" if frame is None else f"_frame{frame:03}"
+        name, suffix = self._lighting(im), "" if frame is None else f"_frame{_index(frame):03}"
         if not denoised:
-            return _native.read_rgb(str(self.dataset.root / str(im["file_name"])))
+            return _native.read_rgb(str(self.dataset.root / self._field(im, "file_name")))
         path = self.dir / f"rgb_{name}_denoised{suffix}.png"
         if not path.is_file():
             raise BallastError(
@@ -141,6 +172,14 @@ class Scene:
                 "generate with outputs.denoised = true (--denoised, denoised=True)"
             )
         return _native.read_rgb(str(path))
+
+    def _field(self, im: Dict[str, Any], key: str) -> Any:
+        try:
+            return im[key]
+        except KeyError:
+            raise BallastError(
+                f"{self.dataset.coco_path}: image {im.get('id')} of scene {self.id} has no '{key}'"
+            ) from None
 
     @property
     def instance(self) -> np.ndarray:
@@ -160,7 +199,13 @@ class Scene:
     @property
     def pointcloud(self) -> np.ndarray:
         """The fused point cloud as a structured array with the fields of :data:`POINT_DTYPE`."""
-        cols = _native.read_pointcloud(str(self.dir / "pointcloud.ply"))
+        path = self.dir / "pointcloud.ply"
+        if not path.is_file() and (self.dir / "scene.json").is_file():
+            raise BallastError(
+                f"scene {self.id}: no {path.name}; the dataset was generated with "
+                "outputs.pointcloud = false"
+            )
+        cols = _native.read_pointcloud(str(path))
         n = len(cols["particle_id"])
         out = np.zeros(n, dtype=POINT_DTYPE)
         for i, k in enumerate(("x", "y", "z")):
@@ -178,27 +223,46 @@ class Scene:
         with compact meshes (``outputs.meshes = "compact"``) stores each library shape once;
         the particle's pose in ``scene.json`` is applied to it here:
         ``rotation * (scale * v) + translation``, the rotation a unit quaternion ``[x, y, z, w]``."""
-        if not isinstance(particle_id, int) or isinstance(particle_id, bool) or particle_id < 1:
+        index = _index(particle_id)
+        if index is None or index < 1:
             raise BallastError(f"scene {self.id}: particle_id={particle_id!r} must be a particle id (an int from 1)")
+        particle_id = index
         world = self.dir / "meshes" / f"particle_{particle_id:05d}.ply"
         if world.is_file():
             return _native.read_mesh(str(world))
-        pose = next((p for p in self.meta["particles"] if p.get("id") == particle_id), None)
+        pose = self._poses().get(particle_id)
         if pose is None:
             raise BallastError(f"scene {self.id}: no particle {particle_id} in {self.dir / 'scene.json'}")
-        shape = self.dir / "meshes" / f"shape_{int(pose['shape']):05d}.ply"
+        try:
+            shape_id, scale = int(pose["shape"]), float(pose["scale"])
+            q = np.asarray(pose["rotation"], dtype=np.float64).reshape(4)
+            translation = np.asarray(pose["translation"], dtype=np.float64).reshape(3)
+        except (KeyError, TypeError, ValueError) as e:
+            raise BallastError(
+                f"{self.dir / 'scene.json'}: particle {particle_id}: not a pose ({_what(e)})"
+            ) from None
+        shape = self.dir / "meshes" / f"shape_{shape_id:05d}.ply"
         if not shape.is_file():
             raise BallastError(
                 f"scene {self.id}: particle {particle_id} has no mesh ({world.name} or {shape.name}): "
                 "only labelled particles have one"
             )
         local, faces = _native.read_mesh(str(shape))
-        v = local * float(pose["scale"])
-        q = np.asarray(pose["rotation"], dtype=np.float64)
+        v = local * scale
         # v' = v + w t + q_vec x t with t = 2 q_vec x v, as Particle::to_world.
         t = 2.0 * np.cross(q[:3], v)
         v = v + q[3] * t + np.cross(q[:3], t)
-        return v + np.asarray(pose["translation"], dtype=np.float64), faces
+        return v + translation, faces
+
+    def _poses(self) -> Dict[int, Dict[str, Any]]:
+        """``scene.json``'s particles by id, read once per Scene: meshing every particle of a
+        compact dataset would otherwise parse the file once per particle."""
+        if self._pose_cache is None:
+            try:
+                self._pose_cache = {int(p["id"]): p for p in self.meta["particles"]}
+            except (KeyError, TypeError, ValueError) as e:
+                raise BallastError(f"{self.dir / 'scene.json'}: particles: {_what(e)}") from None
+        return self._pose_cache
 
     @property
     def camera(self) -> Dict[str, Any]:
@@ -215,20 +279,29 @@ class Scene:
     def annotations(self, lighting: Optional[str] = None, frame: Optional[int] = None) -> List[Dict[str, Any]]:
         """The COCO annotations of this scene's image under ``lighting`` (default: the first),
         of the top view or of path frame ``frame``."""
-        return self.dataset.annotations(int(self._image(lighting, frame)["id"]))
+        return self.dataset.annotations(int(self._field(self._image(lighting, frame), "id")))
 
     def masks(self, lighting: Optional[str] = None, frame: Optional[int] = None) -> np.ndarray:
         """The annotation masks of one image, decoded: ``(N, H, W)`` uint8 of 0 / 1, in the
         order of :meth:`annotations`."""
         im = self._image(lighting, frame)
-        anns = self.dataset.annotations(int(im["id"]))
-        return decode_masks(anns, int(im["width"]), int(im["height"]))
+        anns = self.dataset.annotations(int(self._field(im, "id")))
+        try:
+            return decode_masks(anns, int(self._field(im, "width")), int(self._field(im, "height")))
+        except BallastError as e:
+            raise BallastError(f"{self.dataset.coco_path}: image {im['id']}: {e}") from None
 
 
 def decode_masks(annotations: List[Dict[str, Any]], width: int, height: int) -> np.ndarray:
     """The masks of COCO annotations (RLE or polygons) as ``(N, height, width)`` uint8 0 / 1."""
-    segs = json.dumps([a["segmentation"] for a in annotations])
-    return _native.decode_masks(segs, width, height)
+    w, h = _index(width), _index(height)
+    if w is None or h is None or not (1 <= w < 2**32 and 1 <= h < 2**32):
+        raise BallastError(f"image size {width!r}x{height!r}: must be whole numbers from 1")
+    try:
+        segs = json.dumps([a["segmentation"] for a in annotations])
+    except (KeyError, TypeError) as e:
+        raise BallastError(f"annotations: not COCO instance records ({_what(e)})") from None
+    return _native.decode_masks(segs, w, h)
 
 
 class Dataset:
@@ -242,10 +315,19 @@ class Dataset:
     def __init__(self, root: Union[str, "os.PathLike[str]"]) -> None:
         #: The dataset folder (also the image root of its COCO file).
         self.root = Path(root)
+        manifest = self.root / "dataset.json"
+        if not manifest.is_file() and (self.root / "scenes").is_dir() and (self.root / "config.toml").is_file():
+            raise BallastError(
+                f"{manifest}: not there yet: the dataset is not finalized (its scenes are being made, "
+                "or shards are missing); `ballast-synth generate --finalize --out DIR` or "
+                "generate(out=DIR, finalize=True) writes it once every scene is complete"
+            )
         #: ``dataset.json``: scenes, the per-gradation table, totals, the resolved config.
-        self.manifest: Dict[str, Any] = _read_json(self.root / "dataset.json")
+        self.manifest: Dict[str, Any] = _read_json(manifest)
+        #: The dataset's COCO file, ``coco/annotations.json``.
+        self.coco_path = self.root / "coco" / "annotations.json"
         #: ``coco/annotations.json`` as a dict.
-        self.coco: Dict[str, Any] = _read_json(self.root / "coco" / "annotations.json")
+        self.coco: Dict[str, Any] = _read_json(self.coco_path)
         try:
             #: Scene ids in plan order.
             self.scene_ids: List[str] = [str(s["id"]) for s in self.manifest["scenes"]]
@@ -259,7 +341,13 @@ class Dataset:
     def __len__(self) -> int:
         return len(self.scene_ids)
 
-    def __getitem__(self, index: int) -> Scene:
+    @overload
+    def __getitem__(self, index: int) -> Scene: ...
+    @overload
+    def __getitem__(self, index: slice) -> List[Scene]: ...
+    def __getitem__(self, index: Union[int, slice]) -> Union[Scene, List[Scene]]:
+        if isinstance(index, slice):
+            return [Scene(self, s) for s in self.scene_ids[index]]
         return Scene(self, self.scene_ids[index])
 
     def __iter__(self) -> Iterator[Scene]:
@@ -267,6 +355,8 @@ class Dataset:
 
     def scene(self, scene_id: str) -> Scene:
         """The scene with id ``scene_id``."""
+        if not isinstance(scene_id, str):
+            raise BallastError(f"{self.root}: scene id {scene_id!r} must be a str like {self.scene_ids[:1]}")
         if scene_id not in self.scene_ids:
             raise BallastError(f"{self.root}: no scene '{scene_id}' in dataset.json")
         return Scene(self, scene_id)
