@@ -195,10 +195,6 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
         &["--exposure-ev", "NaN"],
     );
     fails(
-        &mut render(&["--noise-threshold", "0.1", "--min-spp", "2"]),
-        &["--min-spp 2", "below --spp 1"],
-    );
-    fails(
         &mut render(&["--lighting", "sun,"]),
         &["'sun,'", "empty name"],
     );

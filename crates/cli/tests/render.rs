@@ -104,6 +104,30 @@ fn demo_scene_renders_from_a_ring_of_oblique_views() {
         assert!(out.join(format!("rgb_shade_view{k}.png")).exists());
         assert!(out.join(format!("camera_view{k}.json")).exists());
     }
+
+    // A noise threshold that cannot stop any pixel (its first test after --min-spp 16, the
+    // most a pixel takes --spp 4) renders as asked, with a warning saying why.
+    let o = bin()
+        .args(["render", scene.to_str().unwrap(), "--resolution", "8"])
+        .args([
+            "--spp",
+            "4",
+            "--noise-threshold",
+            "0.1",
+            "--lighting",
+            "shade",
+        ])
+        .arg("--out")
+        .arg(dir.path().join("inert"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning: --noise-threshold: adaptive sampling has no effect")
+            && err.contains("min_spp 16"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -28,7 +28,8 @@
 //! lightings = ["sun", "overcast"]   # also "shade", "sun:EL:AZ", "uniform", "hdr:FILE"
 //! camera = "pinhole"        # or "orthographic" (line scan)
 //! noise_threshold = 0.1     # adaptive sampling (default: off, every pixel takes spp)
-//! min_spp = 16              # adaptive: samples before a pixel may stop
+//! min_spp = 8               # adaptive: samples before the first test (default 16; below
+//!                           # spp, or no pixel can stop early)
 //!
 //! [render.trajectory]       # optional camera path: more frames per lighting, see Trajectory
 //! frames = 8
@@ -622,17 +623,6 @@ impl Config {
                     "must be at least 2 (a variance needs two samples)",
                 ));
             }
-            if r.adaptive_min_spp() >= r.spp {
-                return Err(bad(
-                    "render.min_spp",
-                    r.adaptive_min_spp(),
-                    &format!(
-                        "must be below render.spp {}: a pixel may stop only after min_spp \
-                         samples, so adaptive sampling would never act (default min_spp 16)",
-                        r.spp
-                    ),
-                ));
-            }
         }
         if r.lightings.is_empty() {
             return Err(bad("render.lightings", "[]", "name at least one lighting"));
@@ -773,11 +763,6 @@ mod tests {
             ("noise_threshold = 0.0", "render.noise_threshold", "0"),
             ("noise_threshold = -0.5", "render.noise_threshold", "-0.5"),
             ("noise_threshold = 0.1\nmin_spp = 1", "render.min_spp", "1"),
-            (
-                "spp = 8\nnoise_threshold = 0.1",
-                "render.min_spp",
-                "below render.spp 8",
-            ),
         ] {
             let e = Config::parse(&format!("[render]\n{text}\n"), "a.toml")
                 .unwrap_err()

@@ -173,6 +173,22 @@ pub struct Adaptive {
     pub min_spp: u32,
 }
 
+impl Adaptive {
+    /// Why these settings cannot stop any pixel early at `spp` samples a pixel, if they
+    /// cannot: the first test comes after `min_spp` samples. Legal (every pixel takes `spp`,
+    /// as without adaptive sampling), but rarely what was meant; front ends warn with it.
+    pub fn inert_at(&self, spp: u32) -> Option<String> {
+        (self.min_spp >= spp).then(|| {
+            format!(
+                "adaptive sampling has no effect: its first test comes after min_spp {} samples, \
+                 and spp {spp} is the most a pixel takes; every pixel takes {spp} (raise spp \
+                 above min_spp, or lower min_spp)",
+                self.min_spp
+            )
+        })
+    }
+}
+
 /// Sampling settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderSettings {

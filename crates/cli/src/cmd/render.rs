@@ -149,13 +149,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.min_spp < 2 {
             anyhow::bail!("--min-spp {} must be >= 2", args.min_spp);
         }
-        if args.min_spp >= args.spp {
-            anyhow::bail!(
-                "--min-spp {} must be below --spp {}: a pixel may stop only after --min-spp \
-                 samples, so adaptive sampling would never act",
-                args.min_spp,
-                args.spp
-            );
+        let adaptive = ballast_render::Adaptive {
+            threshold: t,
+            min_spp: args.min_spp,
+        };
+        if let Some(why) = adaptive.inert_at(args.spp) {
+            eprintln!("warning: --noise-threshold: {why}");
         }
     }
     let t0 = std::time::Instant::now();
