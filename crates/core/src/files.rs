@@ -33,8 +33,9 @@ fn writer_tag() -> String {
     )
 }
 
-/// The temporary sibling a write of `path` goes through.
-fn temp_for(path: &Path) -> PathBuf {
+/// A sibling of `path` no other writer uses, `.<name>.tmp-<host>-<pid>-<n>`: for a temporary
+/// file, or a probe, that [`remove_stale_temps`] may clear once its process is gone.
+pub fn temp_for(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -113,11 +114,14 @@ pub fn pin(path: &Path, bytes: &[u8]) -> std::io::Result<Pinned> {
             .create_new(true)
             .open(path)
         {
-            Ok(mut f) => {
-                f.write_all(bytes)?;
-                f.sync_all()?;
-                Ok(Pinned::Created)
-            }
+            Ok(mut f) => match f.write_all(bytes).and_then(|()| f.sync_all()) {
+                Ok(()) => Ok(Pinned::Created),
+                Err(e) => {
+                    // A part-written pin would refuse every later run.
+                    let _ = std::fs::remove_file(path);
+                    Err(e)
+                }
+            },
             Err(e) if e.kind() == ErrorKind::AlreadyExists => {
                 std::fs::read(path).map(Pinned::Existing)
             }
@@ -126,39 +130,50 @@ pub fn pin(path: &Path, bytes: &[u8]) -> std::io::Result<Pinned> {
     }
 }
 
+/// How long a temporary must have gone unwritten before [`remove_stale_temps`] takes it: a
+/// writer renames its file within moments of its last write, so an older one is no live
+/// writer's even where `/proc` cannot tell (another pid namespace under the same host name,
+/// `hidepid`).
+pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// The process id in a temporary's name written on host `host`: `.<name>.tmp-<host>-<pid>-<n>`
+/// exactly, so that host `vm` never reads host `vm-4000000`'s files as its own.
+fn local_writer(file_name: &str, host: &str) -> Option<u32> {
+    let (_, tag) = file_name.strip_prefix('.')?.rsplit_once(".tmp-")?;
+    let mut parts = tag.rsplitn(3, '-');
+    let (n, pid, h) = (parts.next()?, parts.next()?, parts.next()?);
+    n.parse::<u64>().ok()?;
+    (h == host).then_some(())?;
+    pid.parse().ok()
+}
+
 /// Removes the temporary files in `dir` that processes of this machine left when they were
-/// killed mid-write: those whose process is gone. Other machines' files are left alone (their
-/// processes may still be writing); so is everything else. Best effort: returns how many were
-/// removed.
+/// killed mid-write: those whose process is gone and that were last written
+/// [`STALE_AFTER`] ago. Other machines' files are left alone (their processes may still be
+/// writing); so is everything else. Best effort: returns how many were removed.
 pub fn remove_stale_temps(dir: &Path) -> usize {
+    // Without /proc nothing can be known to be dead: keep everything.
+    if !Path::new("/proc/self").exists() {
+        return 0;
+    }
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };
-    let prefix = format!("{}-", host());
+    let host = host();
     let mut removed = 0;
     for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let Some(tag) = name
-            .strip_prefix('.')
-            .and_then(|n| n.split_once(".tmp-"))
-            .map(|(_, tag)| tag)
-        else {
-            continue;
-        };
-        let Some(pid) = tag
-            .strip_prefix(&prefix)
-            .and_then(|rest| rest.split('-').next())
-            .and_then(|p| p.parse::<u32>().ok())
-        else {
+        let Some(pid) = local_writer(&e.file_name().to_string_lossy(), &host) else {
             continue;
         };
         let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
-        // Without /proc nothing can be known to be dead: keep everything.
-        if !alive
-            && Path::new("/proc/self").exists()
-            && e.file_type().is_ok_and(|t| t.is_file())
-            && std::fs::remove_file(e.path()).is_ok()
-        {
+        let old = e
+            .metadata()
+            .ok()
+            .filter(|m| m.is_file())
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= STALE_AFTER);
+        if !alive && old && std::fs::remove_file(e.path()).is_ok() {
             removed += 1;
         }
     }
@@ -219,15 +234,36 @@ mod tests {
         }
     }
 
+    /// Writes `name` in `dir`, last modified `age` ago.
+    fn aged(dir: &Path, name: &str, age: std::time::Duration) {
+        let f = std::fs::File::create(dir.join(name)).unwrap();
+        f.set_modified(std::time::SystemTime::now() - age).unwrap();
+    }
+
     #[test]
-    fn only_dead_local_writers_temporaries_are_swept() {
+    fn only_dead_local_writers_old_temporaries_are_swept() {
         let d = tempfile::tempdir().unwrap();
-        // No process has the largest pid; this one is alive; another host's is unknown.
-        let dead = format!(".dataset.json.tmp-{}-{}-0", host(), u32::MAX);
-        let live = format!(".dataset.json.tmp-{}-{}-0", host(), std::process::id());
-        let other = ".dataset.json.tmp-elsewhere9-1-0".to_string();
-        for n in [&dead, &live, &other, &"dataset.json".to_string()] {
-            std::fs::write(d.path().join(n), b"x").unwrap();
+        let h = host();
+        let old = STALE_AFTER * 2;
+        // No process has the largest pid; this one is alive; another host's is unknown, even
+        // one whose name starts with this host's and a dash; a recent one may be a writer in
+        // another pid namespace.
+        let dead = format!(".dataset.json.tmp-{h}-{}-0", u32::MAX);
+        let keep = [
+            format!(".dataset.json.tmp-{h}-{}-0", std::process::id()),
+            ".dataset.json.tmp-elsewhere9-1-0".to_string(),
+            format!(".dataset.json.tmp-{h}-{}-7-0", u32::MAX),
+            format!(".coco.json.tmp-{h}-{}-1", u32::MAX - 1),
+            "dataset.json".to_string(),
+        ];
+        aged(d.path(), &dead, old);
+        for (i, n) in keep.iter().enumerate() {
+            let age = if i == 3 {
+                std::time::Duration::ZERO
+            } else {
+                old
+            };
+            aged(d.path(), n, age);
         }
         let swept = remove_stale_temps(d.path());
         let mut left: Vec<String> = std::fs::read_dir(d.path())
@@ -237,9 +273,11 @@ mod tests {
         left.sort();
         if Path::new("/proc/self").exists() {
             assert_eq!(swept, 1);
-            let mut want = vec![live, other, "dataset.json".to_string()];
+            let mut want = keep.to_vec();
             want.sort();
             assert_eq!(left, want);
         }
+        assert_eq!(local_writer(&format!(".a.tmp-{h}-12-3"), &h), Some(12));
+        assert_eq!(local_writer(&format!(".a.tmp-{h}-4000000-12-3"), &h), None);
     }
 }

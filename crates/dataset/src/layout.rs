@@ -49,7 +49,8 @@ impl DatasetLayout {
     pub fn prepare(&self) -> Result<(), DatasetError> {
         let dir = self.scenes_dir();
         std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
-        let probe = dir.join(format!(".write-test-{}", std::process::id()));
+        // Unique among every process on every node: two shards' probes must never collide.
+        let probe = ballast_core::files::temp_for(&dir.join("write-test"));
         std::fs::write(&probe, b"")
             .map_err(|e| io_err(&self.root, format!("not writable: {e}")))?;
         std::fs::remove_file(&probe).map_err(|e| io_err(&probe, e))?;
@@ -170,7 +171,9 @@ mod tests {
                 .join(format!("coco/.annotations.json.tmp-{host}-{}-1", u32::MAX)),
         ];
         for p in &stale {
-            std::fs::write(p, b"half").unwrap();
+            let f = std::fs::File::create(p).unwrap();
+            f.set_modified(std::time::SystemTime::now() - 2 * ballast_core::files::STALE_AFTER)
+                .unwrap();
         }
         l.prepare().unwrap();
         if Path::new("/proc/self").exists() {
