@@ -349,17 +349,29 @@ fn a_gradation_file_or_library_changed_between_shards_is_refused() {
     std::fs::write(&site, "clean = \"fi7\"\nfouled_to_fi = 25\n").unwrap();
     refused(
         generate(&cfg, &out, &["--shard", "1/2"]),
-        &["inputs.json", "gradations[0] 'site.toml'"],
+        &[
+            "inputs.json",
+            "gradations[0]: the file 'site.toml' was edited",
+        ],
     );
     std::fs::write(&site, "clean = \"fi7\"\nfouled_to_fi = 10\n").unwrap();
     use_lib("lib6");
     refused(
         generate(&cfg, &out, &["--shard", "1/2"]),
-        &["inputs.json", "the library (lib: 4 shapes"],
+        &[
+            "inputs.json",
+            "the library 'lib': 4 shapes",
+            "folder was changed",
+        ],
     );
     assert!(!out.join("scenes/s00001-fi39").exists());
-    // With both restored, the second shard runs and the dataset finalizes.
+    // With both restored, the second shard runs and the dataset finalizes; the record is
+    // compared by value, so one written with other formatting (another serde_json) passes.
     use_lib("lib5");
+    let pinned = out.join("inputs.json");
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&pinned).unwrap()).unwrap();
+    std::fs::write(&pinned, record.to_string()).unwrap();
     ok(&generate(&cfg, &out, &["--shard", "1/2"]));
     assert!(out.join("dataset.json").is_file());
 }

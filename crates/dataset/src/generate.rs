@@ -352,40 +352,56 @@ fn pin_inputs(
         Ok(Pinned::Existing(old)) => old,
         Err(e) => return Err(GenerateError::Other(format!("{}: {e}", path.display()))),
     };
-    let what = match serde_json::from_slice::<Inputs>(&old) {
-        Err(e) => format!("it is not an inputs file this tool wrote ({e})"),
-        Ok(was) => {
-            let changed: Vec<String> = c
-                .gradations
-                .iter()
-                .enumerate()
-                .filter(|&(i, _)| was.gradations.get(i) != gradations.get(i))
-                .map(|(i, g)| match g {
-                    GradationSpec::Named(n) => format!("gradations[{i}] '{n}'"),
-                    GradationSpec::Table(_) => format!("gradations[{i}]"),
-                })
-                .chain((was.library != inputs.library).then(|| {
-                    format!(
-                        "the library ({}: {} shapes, crc32 {} there, {} shapes, crc32 {} now)",
-                        c.library.source,
-                        was.library.shapes,
-                        was.library.crc32,
-                        inputs.library.shapes,
-                        inputs.library.crc32
-                    )
-                }))
-                .collect();
-            if changed.is_empty() {
-                "its record differs from this run's".into()
-            } else {
-                format!("changed since: {}", changed.join(", "))
-            }
+    // Compared as records, not bytes: another serde_json may print the same floats otherwise.
+    let was = match serde_json::from_slice::<Inputs>(&old) {
+        Ok(was) if was == inputs => return Ok(()),
+        Ok(was) => was,
+        Err(e) => {
+            return Err(GenerateError::Other(format!(
+                "{}: not an inputs record this tool wrote ({e}); use a new --out folder",
+                path.display()
+            )))
         }
     };
+    let changed: Vec<String> = c
+        .gradations
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| was.gradations.get(i) != gradations.get(i))
+        .map(|(i, g)| match g {
+            GradationSpec::Named(n) if n.trim().to_ascii_lowercase().ends_with(".toml") => {
+                format!("gradations[{i}]: the file '{n}' was edited")
+            }
+            GradationSpec::Named(n) => {
+                format!("gradations[{i}]: this version's '{n}' is another gradation")
+            }
+            GradationSpec::Table(_) => format!("gradations[{i}]: the table resolves otherwise"),
+        })
+        .chain((was.library != inputs.library).then(|| {
+            format!(
+                "the library '{}': {} shapes, crc32 {} there, {} shapes, crc32 {} now ({})",
+                c.library.source,
+                was.library.shapes,
+                was.library.crc32,
+                inputs.library.shapes,
+                inputs.library.crc32,
+                if c.library.source == "builtin" {
+                    "this version builds other shapes"
+                } else {
+                    "its folder was changed"
+                }
+            )
+        }))
+        .collect();
     Err(GenerateError::Other(format!(
-        "{}: this dataset was made from other gradation or library files than the config names \
-         now ({what}); restore them, or use a new --out folder",
-        path.display()
+        "{}: this dataset's scenes were made from other inputs than this run resolves ({}); \
+         restore them, or use a new --out folder",
+        path.display(),
+        if changed.is_empty() {
+            "their record differs".to_string()
+        } else {
+            changed.join("; ")
+        }
     )))
 }
 
@@ -555,6 +571,15 @@ pub fn generate(
         request.out.display(),
         library.len()
     ));
+    if let Some(why) = config.render.noise_threshold.and_then(|threshold| {
+        ballast_render::Adaptive {
+            threshold,
+            min_spp: config.render.adaptive_min_spp(),
+        }
+        .inert_at(config.render.spp)
+    }) {
+        progress.note(&format!("warning: render.noise_threshold: {why}"));
+    }
     progress.planned(owned);
     let spg = config.scenes_per_gradation as u64;
     let run = run_scenes(&layout, &ids, shard, request.workers, |index, id, dir| {
