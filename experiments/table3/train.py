@@ -37,7 +37,9 @@ from torchvision.models.detection.backbone_utils import resnet_fpn_backbone
 import ballast_synth
 from ballast_synth.torch import CocoDetection, collate
 
-STAT_NAMES = ["AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", "AR100", "ARs", "ARm", "ARl"]
+def stat_names(max_dets: int) -> List[str]:
+    """COCOeval.stats' names at maxDets (1, 10, max_dets), as ballast_synth.evaluate names them."""
+    return ["AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", f"AR{max_dets}", "ARs", "ARm", "ARl"]
 
 
 def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
@@ -117,7 +119,7 @@ def pycocotools_eval(gt_file: str, results: List[Dict[str, Any]], max_dets: int)
     stats = [float(s) for s in ev.stats]
     m, r = stats[0], stats[8]
     f1 = -1.0 if m < 0 or r < 0 else (0.0 if m + r == 0 else 2 * m * r / (m + r))
-    return {"stats": dict(zip(STAT_NAMES, stats)), "mAP": m, "mAR": r, "F1": f1}
+    return {"stats": dict(zip(stat_names(max_dets), stats)), "mAP": m, "mAR": r, "F1": f1}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -201,7 +203,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if results:
         ours = ballast_synth.evaluate(args.test, dt_file, "segm", max_dets=(1, 10, args.max_dets))
         ref = pycocotools_eval(args.test, results, args.max_dets)
-        diff = max(abs(ours["stats"][k] - ref["stats"][k]) for k in STAT_NAMES)
+        diff = max(abs(ours["stats"][k] - ref["stats"][k]) for k in stat_names(args.max_dets))
         evaluation.update({"ballast_synth": ours, "pycocotools": ref, "max_abs_difference": diff})
         print(f"mAP {ours['mAP']:.4f}  mAR {ours['mAR']:.4f}  F1 {ours['F1']:.4f}  (pycocotools differs by {diff:.1e})")
     report = {

@@ -195,4 +195,7 @@ fn eval_bad_input_names_the_file_and_item() {
     }
     let e = run("[]", &["--max-dets", "1,10"]);
     assert!(e.contains("--max-dets"), "{e}");
+    // Two equal limits would give two recalls one name.
+    let e = run("[]", &["--max-dets", "10,10,100"]);
+    assert!(e.contains("--max-dets") && e.contains("different"), "{e}");
 }

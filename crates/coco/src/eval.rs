@@ -94,6 +94,22 @@ pub const STAT_NAMES: [&str; 12] = [
     "AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", "AR100", "ARs", "ARm", "ARl",
 ];
 
+/// `max_dets` sorted, if they are three different positive limits (the recalls are named by
+/// them, [`stat_names`], so two equal ones would share a name); else what is wrong.
+pub fn sorted_max_dets(max_dets: &[usize]) -> Result<[usize; 3], String> {
+    let bad =
+        || format!("expected three different positive limits like 1,10,100, got {max_dets:?}");
+    let [a, b, c] = *max_dets else {
+        return Err(bad());
+    };
+    let mut md = [a, b, c];
+    md.sort_unstable();
+    if md[0] == 0 || md[0] == md[1] || md[1] == md[2] {
+        return Err(bad());
+    }
+    Ok(md)
+}
+
 /// [`STAT_NAMES`] for the limits `max_dets` (sorted): the three recalls are named by the
 /// limit they were taken at (`AR5` for 5), so a report never calls AR@5 "AR10".
 pub fn stat_names(max_dets: &[usize; 3]) -> Vec<String> {

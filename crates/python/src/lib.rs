@@ -181,13 +181,8 @@ fn evaluate(
             )))
         }
     };
-    let mut md = [max_dets.0, max_dets.1, max_dets.2];
-    if md.contains(&0) {
-        return Err(err(format!(
-            "max_dets: expected three positive limits like (1, 10, 100), got {md:?}"
-        )));
-    }
-    md.sort_unstable();
+    let md = ballast_coco::eval::sorted_max_dets(&[max_dets.0, max_dets.1, max_dets.2])
+        .map_err(|e| err(format!("max_dets: {e}")))?;
     let (small, medium) = area_rng;
     // Finite too: an infinite boundary would come back in the report as JSON null.
     if !(small >= 0.0 && medium >= small && medium.is_finite()) {

@@ -510,6 +510,8 @@ def test_evaluate_stats_follow_cocoeval_and_name_the_recall_limits(datasets: Dic
         # pycocotools takes stats[0] at maxDets 100 whatever the limits; we at the largest.
         same = range(0 if max_dets[2] == 100 else 1, 12)
         assert [list(e["stats"].values())[i] for i in same] == pytest.approx([ev.stats[i] for i in same], abs=1e-12)
+    with pytest.raises(BallastError, match="max_dets: expected three different"):
+        ballast_synth.evaluate(gt, dets, max_dets=(10, 10, 100))
 
 
 def test_readers_take_numpy_ids_and_name_the_faults_of_the_files(

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use ballast_coco::eval::{evaluate, stat_names, IouType, Params, Summary};
+use ballast_coco::eval::{evaluate, sorted_max_dets, stat_names, IouType, Params, Summary};
 use ballast_coco::types::load_results;
 use ballast_coco::Dataset;
 use serde_json::json;
@@ -49,12 +49,8 @@ enum IouArg {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.max_dets.len() != 3 || args.max_dets.contains(&0) {
-        bail!(
-            "--max-dets: expected three positive limits like 1,10,100, got {:?}",
-            args.max_dets
-        );
-    }
+    let max_dets =
+        sorted_max_dets(&args.max_dets).map_err(|e| anyhow::anyhow!("--max-dets: {e}"))?;
     let [small, medium] = args.area_rng[..] else {
         bail!(
             "--area-rng: expected two boundaries SMALL_MAX,MEDIUM_MAX, got {:?}",
@@ -64,8 +60,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !(small >= 0.0 && medium >= small) {
         bail!("--area-rng: boundaries must satisfy 0 <= {small} <= {medium}");
     }
-    let mut max_dets = [args.max_dets[0], args.max_dets[1], args.max_dets[2]];
-    max_dets.sort_unstable();
     let params = Params {
         iou_type: match args.iou_type {
             IouArg::Segm => IouType::Segm,
