@@ -305,6 +305,30 @@ fn read_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<MeshArrays<'py>> {
     ))
 }
 
+/// A library shape file (`meshes/shape_<id>.ply` of a compact dataset) posed as the particle
+/// `particle_json` (its record in `scene.json`) places it: the world mesh, by the pile's own
+/// `Particle::to_world`, as `read_mesh` gives it.
+#[pyfunction]
+fn pose_mesh<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    particle_json: &str,
+) -> PyResult<MeshArrays<'py>> {
+    let record: ballast_dataset::document::ParticleRecord =
+        serde_json::from_str(particle_json).map_err(|e| err(format!("particle record: {e}")))?;
+    let p = record.particle();
+    let m = py
+        .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))
+        .map_err(err)?;
+    let (n, t) = (m.vertices.len(), m.triangles.len());
+    let v: Vec<f64> = m.vertices.into_iter().flat_map(|v| p.to_world(v)).collect();
+    let f: Vec<u32> = m.triangles.into_iter().flatten().collect();
+    Ok((
+        PyArray1::from_vec(py, v).reshape([n, 3])?,
+        PyArray1::from_vec(py, f).reshape([t, 3])?,
+    ))
+}
+
 /// The largest mask `decode_masks` makes: 2^30 pixels (32768 x 32768).
 const MAX_MASK_PIXELS: usize = 1 << 30;
 
@@ -373,6 +397,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_exr, m)?)?;
     m.add_function(wrap_pyfunction!(read_pointcloud, m)?)?;
     m.add_function(wrap_pyfunction!(read_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(pose_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(decode_masks, m)?)?;
     m.add_function(wrap_pyfunction!(image_root, m)?)?;
     Ok(())

@@ -221,7 +221,7 @@ class Scene:
         """The world mesh of a labelled particle (one in the masks or the point cloud) in
         metres: ``(vertices, faces)``, ``(N, 3)`` float64 and ``(M, 3)`` uint32. A dataset
         with compact meshes (``outputs.meshes = "compact"``) stores each library shape once;
-        the particle's pose in ``scene.json`` is applied to it here:
+        the particle's pose in ``scene.json`` is applied to it here, as the pile places it:
         ``rotation * (scale * v) + translation``, the rotation a unit quaternion ``[x, y, z, w]``."""
         index = _index(particle_id)
         if index is None or index < 1:
@@ -234,9 +234,7 @@ class Scene:
         if pose is None:
             raise BallastError(f"scene {self.id}: no particle {particle_id} in {self.dir / 'scene.json'}")
         try:
-            shape_id, scale = int(pose["shape"]), float(pose["scale"])
-            q = np.asarray(pose["rotation"], dtype=np.float64).reshape(4)
-            translation = np.asarray(pose["translation"], dtype=np.float64).reshape(3)
+            shape_id = int(pose["shape"])
         except (KeyError, TypeError, ValueError) as e:
             raise BallastError(
                 f"{self.dir / 'scene.json'}: particle {particle_id}: not a pose ({_what(e)})"
@@ -247,12 +245,10 @@ class Scene:
                 f"scene {self.id}: particle {particle_id} has no mesh ({world.name} or {shape.name}): "
                 "only labelled particles have one"
             )
-        local, faces = _native.read_mesh(str(shape))
-        v = local * scale
-        # v' = v + w t + q_vec x t with t = 2 q_vec x v, as Particle::to_world.
-        t = 2.0 * np.cross(q[:3], v)
-        v = v + q[3] * t + np.cross(q[:3], t)
-        return v + translation, faces
+        try:
+            return _native.pose_mesh(str(shape), json.dumps(pose))
+        except BallastError as e:
+            raise BallastError(f"{self.dir / 'scene.json'}: particle {particle_id}: {e}") from None
 
     def _poses(self) -> Dict[int, Dict[str, Any]]:
         """``scene.json``'s particles by id, read once per Scene: meshing every particle of a
