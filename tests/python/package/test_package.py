@@ -282,8 +282,17 @@ def test_path_frames_are_images_of_their_own_with_their_masks_and_copies(work: P
             assert len(anns) == masks.shape[0] > 0
             for a, m in zip(anns, masks):
                 assert np.array_equal(m, (inst == a["particle_id"]).astype(np.uint8)), (k, lighting)
+        # The frame's own id pass, depth and camera, by frame index (numpy ones too).
+        assert np.array_equal(scene.instance_at(np.int64(k)), inst)
+        assert scene.depth_at(k).shape == inst.shape and np.isfinite(scene.depth_at(k)).any()
+        cam = scene.camera_at(k)
+        assert cam == json.loads((scene.dir / f"camera_frame{k:03}.json").read_text())
+        assert cam != scene.camera
+    assert np.array_equal(scene.instance_at(), scene.instance)
     with pytest.raises(BallastError, match="no path frame 2"):
         scene.rgb(frame=2)
+    with pytest.raises(BallastError, match="no path frame 2"):
+        scene.depth_at(2)
     den = BallastDetection(out, denoised=True)
     assert len(den) == 3 * (1 + 2)
     assert sum("_denoised_frame" in im["file_name"] for im in den.images) == 6

@@ -184,12 +184,40 @@ class Scene:
     @property
     def instance(self) -> np.ndarray:
         """Particle id of every pixel (0: fines, floor), ``(H, W)`` uint16."""
-        return _native.read_gray16(str(self.dir / "instance.png"))
+        return self.instance_at(None)
 
     @property
     def depth(self) -> np.ndarray:
         """Camera-space depth in metres, ``(H, W)`` float32 (inf where nothing was hit)."""
-        return _native.read_exr(str(self.dir / "depth.exr"))
+        return self.depth_at(None)
+
+    def _view_file(self, stem: str, ext: str, frame: Optional[int]) -> Path:
+        """``<stem>.<ext>`` of the top view, ``<stem>_frame<kkk>.<ext>`` of path frame ``frame``
+        (checked to be one of :attr:`frames`)."""
+        if frame is None:
+            return self.dir / f"{stem}.{ext}"
+        k = _index(frame)
+        if k is None:
+            raise BallastError(f"scene {self.id}: frame={frame!r} must be a frame index (an int)")
+        if k not in self.frames:
+            raise BallastError(f"scene {self.id}: no path frame {k} (has frames {self.frames})")
+        return self.dir / f"{stem}_frame{k:03}.{ext}"
+
+    def instance_at(self, frame: Optional[int] = None) -> np.ndarray:
+        """:attr:`instance` of the top view (``frame`` None) or of path frame ``frame``
+        (``instance_frame<kkk>.png``): the pass :meth:`masks` with that ``frame`` decode to."""
+        return _native.read_gray16(str(self._view_file("instance", "png", frame)))
+
+    def depth_at(self, frame: Optional[int] = None) -> np.ndarray:
+        """:attr:`depth` of the top view or of path frame ``frame`` (``depth_frame<kkk>.exr``),
+        along that frame's camera (:meth:`camera_at`)."""
+        return _native.read_exr(str(self._view_file("depth", "exr", frame)))
+
+    def camera_at(self, frame: Optional[int] = None) -> Dict[str, Any]:
+        """:attr:`camera` of the top view or of path frame ``frame`` (``camera_frame<kkk>.json``):
+        the camera that projects the frame's masks, depth and point positions."""
+        cam: Dict[str, Any] = _read_json(self._view_file("camera", "json", frame))
+        return cam
 
     @property
     def heightmap(self) -> np.ndarray:
@@ -263,8 +291,7 @@ class Scene:
     @property
     def camera(self) -> Dict[str, Any]:
         """The top-down camera of the images (``camera.json``: intrinsics, pose, projection)."""
-        cam: Dict[str, Any] = _read_json(self.dir / "camera.json")
-        return cam
+        return self.camera_at(None)
 
     @property
     def heightmap_camera(self) -> Dict[str, Any]:
