@@ -348,7 +348,6 @@ fn pin_inputs(
     text.push('\n');
     let old = match ballast_core::files::pin(&path, text.as_bytes()) {
         Ok(Pinned::Created) => return Ok(()),
-        Ok(Pinned::Existing(old)) if old == text.as_bytes() => return Ok(()),
         Ok(Pinned::Existing(old)) => old,
         Err(e) => return Err(GenerateError::Other(format!("{}: {e}", path.display()))),
     };

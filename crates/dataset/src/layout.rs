@@ -157,18 +157,19 @@ mod tests {
         // A write of dataset.json through the shared helper, killed before its rename, leaves
         // a temporary named like this one's but with a process id no process has.
         write_atomic(&l.root.join("dataset.json"), b"{}").unwrap();
-        let host: String = std::fs::read_to_string("/proc/sys/kernel/hostname")
-            .unwrap_or_default()
-            .trim()
-            .chars()
-            .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
-            .collect();
         std::fs::create_dir_all(l.root.join("coco")).unwrap();
+        // The shared naming (`temp_for`), with this process's id swapped for one no process has.
+        let dead = |p: std::path::PathBuf| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            let live = format!("-{}-", std::process::id());
+            assert!(name.contains(&live), "{name}");
+            p.with_file_name(name.replacen(&live, &format!("-{}-", u32::MAX), 1))
+        };
         let stale = [
-            l.root
-                .join(format!(".dataset.json.tmp-{host}-{}-3", u32::MAX)),
-            l.root
-                .join(format!("coco/.annotations.json.tmp-{host}-{}-1", u32::MAX)),
+            dead(ballast_core::files::temp_for(&l.root.join("dataset.json"))),
+            dead(ballast_core::files::temp_for(
+                &l.root.join("coco/annotations.json"),
+            )),
         ];
         for p in &stale {
             let f = std::fs::File::create(p).unwrap();

@@ -95,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     stat_names(&params.max_dets)
                         .into_iter()
                         .zip(s.stats)
-                        .map(|(k, v)| (k.to_string(), json!(v)))
+                        .map(|(k, v)| (k, json!(v)))
                         .collect();
                 json!({"dt": n, "stats": stats, "mAP": s.map(), "mAR": s.mar(), "F1": s.f1})
             })
