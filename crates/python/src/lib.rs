@@ -296,6 +296,11 @@ fn read_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<MeshArrays<'py>> {
     let m = py
         .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))
         .map_err(err)?;
+    mesh_arrays(py, m)
+}
+
+/// `m` as the `(vertices, faces)` arrays `read_mesh` and `pose_mesh` return.
+fn mesh_arrays(py: Python<'_>, m: ballast_mesh::TriMesh) -> PyResult<MeshArrays<'_>> {
     let (n, t) = (m.vertices.len(), m.triangles.len());
     let v: Vec<f64> = m.vertices.into_iter().flatten().collect();
     let f: Vec<u32> = m.triangles.into_iter().flatten().collect();
@@ -317,16 +322,13 @@ fn pose_mesh<'py>(
     let record: ballast_dataset::document::ParticleRecord =
         serde_json::from_str(particle_json).map_err(|e| err(format!("particle record: {e}")))?;
     let p = record.particle();
-    let m = py
+    let mut m = py
         .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))
         .map_err(err)?;
-    let (n, t) = (m.vertices.len(), m.triangles.len());
-    let v: Vec<f64> = m.vertices.into_iter().flat_map(|v| p.to_world(v)).collect();
-    let f: Vec<u32> = m.triangles.into_iter().flatten().collect();
-    Ok((
-        PyArray1::from_vec(py, v).reshape([n, 3])?,
-        PyArray1::from_vec(py, f).reshape([t, 3])?,
-    ))
+    for v in &mut m.vertices {
+        *v = p.to_world(*v);
+    }
+    mesh_arrays(py, m)
 }
 
 /// The largest mask `decode_masks` makes: 2^30 pixels (32768 x 32768).
