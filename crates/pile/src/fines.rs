@@ -349,6 +349,12 @@ pub(crate) fn build_fines(
     let n_small = rng.int_range(fc.small_count.0 as u64, fc.small_count.1 as u64) as usize;
     let mut small_specs: Vec<(u32, f64, f64, f64)> = Vec::with_capacity(n_small); // shape, size, scale, mass
     let mut v_small = 0.0;
+    // What each sieve interval of the target still holds, kg. The small particles and the
+    // grains are fines of their own sizes: neither may put more in an interval than the
+    // gradation holds there, since the surface material can only make up what they lack
+    // (`Pile::realised_parts`), never take back a surplus. Without a split (a bare mass) only
+    // the half-budget cap below applies.
+    let mut room = target.by_interval.clone();
     for _ in 0..n_small {
         let shape = rng.index(lib.shapes.len()) as u32;
         let drawn = rng.range(fc.small_size.0, fc.small_size.1);
@@ -367,8 +373,17 @@ pub(crate) fn build_fines(
         if v_small + vol > 0.5 * v_f {
             break;
         }
+        let mass = vol * cfg.density;
+        if !room.is_empty() {
+            match room.iter_mut().find(|r| size > r.0 && size <= r.1) {
+                Some(r) if r.2 >= mass => r.2 -= mass,
+                // Its interval is full (or the gradation has none at this size): a stone of
+                // another size may still fit, so draw on rather than stop.
+                _ => continue,
+            }
+        }
         v_small += vol;
-        small_specs.push((shape, size, scale, vol * cfg.density));
+        small_specs.push((shape, size, scale, mass));
     }
     let surface0 = |x: f64, y: f64| (h0 + displacement.at(x, y)).max(base_at(x, y));
     let radii: Vec<f64> = small_specs
@@ -490,7 +505,7 @@ pub(crate) fn build_fines(
     let mut all_meshes = coarse_meshes;
     all_meshes.extend(world_meshes(lib, &small));
     let all_cols = Columns::over_floor(c.width, c.depth, fc.cell, &all_meshes);
-    let grain_band = grain_mass_cap(target, fc.grain_size.0, fc.grain_size.1) / cfg.density;
+    let grain_band = grain_mass_cap(&room, fc.grain_size.0, fc.grain_size.1) / cfg.density;
     let mut v_grain = 0.0;
     let mut grains;
     let mut h;
@@ -565,17 +580,17 @@ pub(crate) fn build_fines(
     })
 }
 
-/// Most grain mass (kg) the gradation takes with grain sizes uniform in [`lo`, `hi`] (m): in
-/// every target interval the grains' share (mass goes as size^3, so the share of [x, y] is
-/// (y^4 - x^4) / (hi^4 - lo^4)) must not exceed that interval's target mass within the band
-/// (interpolated in log(size), as the gradation is).
-fn grain_mass_cap(target: &FinesTarget, lo: f64, hi: f64) -> f64 {
+/// Most grain mass (kg) the intervals `room` (lo m, hi m, kg left) take with grain sizes
+/// uniform in [`lo`, `hi`] (m): in every interval the grains' share (mass goes as size^3, so
+/// the share of [x, y] is (y^4 - x^4) / (hi^4 - lo^4)) must not exceed that interval's mass
+/// within the band (interpolated in log(size), as the gradation is).
+fn grain_mass_cap(room: &[(f64, f64, f64)], lo: f64, hi: f64) -> f64 {
     if hi <= lo {
         return 0.0;
     }
     let mut cap = f64::INFINITY;
     let mut covered = 0.0;
-    for &(a, b, m) in &target.by_interval {
+    for &(a, b, m) in room {
         let (x, y) = (lo.max(a), hi.min(b));
         if y <= x || a <= 0.0 {
             continue;

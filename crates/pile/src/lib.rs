@@ -204,7 +204,9 @@ pub struct FinesConfig {
     /// 6 cm and longer on a 0.5 m floor; the runner's image displacement has millimetre detail.
     #[serde(default = "default_max_wave")]
     pub displacement_max_wave: u32,
-    /// Range (inclusive) of the number of small particles dropped on the surface.
+    /// Range (inclusive) of the number of small particles drawn for the surface. Fewer are
+    /// dropped where the gradation cannot hold them: none of a size whose sieve interval is
+    /// full, and none past half the fines mass (a clean gradation in a large container).
     pub small_count: (usize, usize),
     /// Size range of the small particles (sieve size, uniform), m.
     pub small_size: (f64, f64),

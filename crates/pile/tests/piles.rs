@@ -403,6 +403,59 @@ fn realised_fouling_index_is_within_a_tenth_of_the_target() {
     }
 }
 
+/// The small particles are fines of their own sizes, and the fines surface can only make up
+/// what they lack in a sieve interval, never take back a surplus: so in no interval may they
+/// weigh more than the gradation holds there. The sparse fi7 pile (few fines on a 1 m^2 floor)
+/// put 0.03 kg too much between 4.75 and 9.5 mm (Selig FI 5.98 against 6.28), and arema4a
+/// (nothing passes 4.75 mm) got stones below 4.75 mm.
+#[test]
+fn small_particles_never_overfill_a_sieve_interval() {
+    for (g, layout) in [("fi7", Layout::Sparse), ("arema4a", Layout::Dense)] {
+        let spec = SceneSpec::new(preset(g).expect("preset"), layout, 1);
+        let s = build_scene(&LIB, &spec).unwrap_or_else(|e| panic!("{g} {layout:?}: {e}"));
+        assert!(
+            !s.pile.small.is_empty(),
+            "{g} {layout:?}: no small particles"
+        );
+        for p in &s.pile.small {
+            let holds = s
+                .fines_target
+                .by_interval
+                .iter()
+                .find(|&&(lo, hi, _)| p.size > lo && p.size <= hi);
+            assert!(
+                holds.is_some(),
+                "{g} {layout:?}: a small particle of {:.2} mm, where the gradation has nothing",
+                p.size * 1e3
+            );
+        }
+        for &(lo, hi, m) in &s.fines_target.by_interval {
+            let placed: f64 = s
+                .pile
+                .small
+                .iter()
+                .filter(|p| p.size > lo && p.size <= hi)
+                .map(|p| p.mass)
+                .sum();
+            assert!(
+                placed <= m * (1.0 + 1e-9),
+                "{g} {layout:?}: {placed:.4} kg of small particles in {:.2}-{:.2} mm, which holds {m:.4} kg",
+                lo * 1e3,
+                hi * 1e3
+            );
+        }
+        for (what, t, r) in [
+            ("P4.75", s.target_indices.p4_75, s.realised_indices.p4_75),
+            ("Selig FI", s.target_indices.fi, s.realised_indices.fi),
+        ] {
+            assert!(
+                (r - t).abs() <= 0.01,
+                "{g} {layout:?}: realised {what} {r:.3} against {t:.3}"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_stone_still_jittering_at_the_cap_is_frozen_and_the_pile_kept() {
     // Scene 14 of seed 1 at fi7 (the default dataset's 15th fi7 scene): after 40 s simulated
