@@ -187,7 +187,8 @@ pub struct ParticleRecord {
     /// Library shape name.
     #[serde(default)]
     pub shape_name: String,
-    /// Sieve size, mm.
+    /// Size the scene's PSD counts the particle at, mm: the sieve size (intermediate Feret
+    /// dimension b), or in the `paper` layout the volume-equivalent diameter.
     pub size_mm: f64,
     /// Mass, kg.
     pub mass_kg: f64,

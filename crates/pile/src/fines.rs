@@ -360,10 +360,10 @@ pub(crate) fn build_fines(
         let drawn = rng.range(fc.small_size.0, fc.small_size.1);
         let m = &lib.shapes[shape as usize].morphology;
         let (size, scale) = if fc.small_size_is_deq {
-            // A flat stone's sieve size exceeds its equivalent diameter; keep it a fine (b <=
-            // the top of the range), or it would count as coarse in the realised PSD.
-            let scale = drawn.min(fc.small_size.1 / m.b);
-            (scale * m.b, scale)
+            // The layout measures every stone by its volume-equivalent diameter (the coarse
+            // ones too), so the realised PSD has one measure: a flat stone's b above 9.5 mm
+            // does not make it coarse, as it does not in the runner.
+            (drawn, drawn)
         } else {
             (drawn, drawn / m.b)
         };

@@ -221,7 +221,8 @@ pub struct FinesConfig {
     #[serde(default)]
     pub small_sink: f64,
     /// `small_size` is the volume-equivalent diameter (the runner's `--top_fine_min_d` /
-    /// `--top_fine_max_d`), not the sieve size.
+    /// `--top_fine_max_d`), not the sieve size, and so is each small particle's `size`: the
+    /// layout that sets it measures its coarse stones the same way.
     #[serde(default)]
     pub small_size_is_deq: bool,
 }
@@ -460,7 +461,8 @@ pub struct CoarseInput {
     pub shape: u32,
     /// Scale applied to the d_eq = 1 mesh, m (so the particle's d_eq is `scale` metres).
     pub scale: f64,
-    /// Sieve size (intermediate Feret dimension b), m.
+    /// Size the PSD counts it at, m: the sieve size (intermediate Feret dimension b), or in
+    /// the `paper` layout the volume-equivalent diameter.
     pub sieve_size: f64,
 }
 
@@ -482,7 +484,8 @@ pub struct Particle {
     pub shape: u32,
     /// Scale of the d_eq = 1 mesh, m (= volume-equivalent diameter).
     pub scale: f64,
-    /// Sieve size (b), m.
+    /// Size the scene's PSD counts it at, m: the sieve size (intermediate Feret dimension b),
+    /// or in the `paper` layout the volume-equivalent diameter, as the runner sizes stones.
     pub size: f64,
     /// Mass = true mesh volume x density, kg.
     pub mass: f64,

@@ -200,12 +200,11 @@ fn small_particles_and_grains_are_in_the_configured_ranges() {
             s.pile.small.len()
         );
         for p in &s.pile.small {
-            let drawn = if fc.small_size_is_deq {
-                p.scale
-            } else {
-                p.size
-            };
-            assert!(drawn >= fc.small_size.0 && drawn <= fc.small_size.1);
+            assert!(p.size >= fc.small_size.0 && p.size <= fc.small_size.1);
+            // The paper layout counts every stone in the PSD at its equivalent diameter.
+            if fc.small_size_is_deq {
+                assert_eq!(p.size, p.scale, "{g} {l:?}: small particle {}", p.id);
+            }
         }
         assert!(!s.pile.grains.is_empty(), "{g} {l:?}: no grains");
         for gr in &s.pile.grains.items {
