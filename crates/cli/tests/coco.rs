@@ -363,6 +363,45 @@ fn scene_dataset(dir: &Path, tag: &str, n_scenes: usize, cat_names: &[&str]) -> 
     p
 }
 
+/// A file whose categories start at 0 (some exporters' convention) trains its first class as
+/// torchvision's background; `coco merge` of that one file renumbers them from 1, the
+/// annotations with them.
+#[test]
+fn merge_of_one_file_renumbers_its_categories_from_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = scene_dataset(dir.path(), "z", 2, &["ballast", "fines"]);
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&a).unwrap()).unwrap();
+    // Ids 10 and 11 become 0 and 11: one at zero, one left where it was.
+    for c in v["categories"].as_array_mut().unwrap() {
+        if c["id"] == 10 {
+            c["id"] = json!(0);
+        }
+    }
+    for an in v["annotations"].as_array_mut().unwrap() {
+        if an["category_id"] == 10 {
+            an["category_id"] = json!(0);
+        }
+    }
+    std::fs::write(&a, v.to_string()).unwrap();
+    let out = dir.path().join("renumbered.json");
+    run_ok(&["coco", "merge", s(&a), "--out", s(&out)]);
+    let (before, after) = (Dataset::load(&a).unwrap(), Dataset::load(&out).unwrap());
+    let ids: Vec<(u64, &str)> = after
+        .categories
+        .iter()
+        .map(|c| (c.id, c.name.as_str()))
+        .collect();
+    assert_eq!(ids, [(1, "ballast"), (2, "fines")]);
+    assert_eq!(after.annotations.len(), before.annotations.len());
+    for (b, n) in before.annotations.iter().zip(&after.annotations) {
+        assert_eq!(n.category_id, if b.category_id == 0 { 1 } else { 2 });
+        assert_eq!(n.segmentation, b.segmentation);
+    }
+    for img in &after.images {
+        assert!(resolve_file_name(&img.file_name, dir.path()).exists());
+    }
+}
+
 #[test]
 fn merge_then_split_keeps_every_annotation_once_with_unique_ids_and_valid_paths() {
     let dir = tempfile::tempdir().unwrap();

@@ -274,6 +274,40 @@ def test_torchvision_v2_transforms_move_the_labels_with_the_image_and_crowds_sta
         f.unlink()
 
 
+
+def test_a_category_id_of_zero_is_refused_and_coco_merge_renumbers_it(
+    datasets: Dict[str, Path], cli: Path, tmp_path: Path
+) -> None:
+    """Labels are category ids, and torchvision's detection models read label 0 as
+    background: a foreign file numbering its categories from 0 would train its first class as
+    no object. It is refused, naming the remedy, which then loads with labels from 1."""
+    pytest.importorskip("torch")
+    from ballast_synth.torch import CocoDetection
+
+    root = datasets["py"]
+    coco = json.loads((root / "coco" / "annotations.json").read_text())
+    for c in coco["categories"]:
+        c["id"] -= 1
+    for a in coco["annotations"]:
+        a["category_id"] -= 1
+    assert {a["category_id"] for a in coco["annotations"]} == {0}
+    f = root / "coco" / "from_zero.json"
+    f.write_text(json.dumps(coco))
+    fixed = root / "coco" / "from_one.json"
+    try:
+        with pytest.raises(BallastError, match=r"category_id 0, .*background.*coco merge"):
+            CocoDetection(f)
+        subprocess.run([str(cli), "coco", "merge", str(f), "--out", str(fixed)], check=True, capture_output=True)
+        ds, plain = CocoDetection(fixed), CocoDetection(root / "coco" / "annotations.json")
+        assert len(ds) == len(plain)
+        _, t = ds[0]
+        _, p = plain[0]
+        assert t["labels"].tolist() == p["labels"].tolist() and set(t["labels"].tolist()) == {1}
+        assert (t["masks"] == p["masks"]).all()
+    finally:
+        f.unlink()
+        fixed.unlink(missing_ok=True)
+
 def test_denoised_copies_load_from_scene_and_torch_with_the_raw_labels(
     datasets: Dict[str, Path], work: Path
 ) -> None:

@@ -58,10 +58,12 @@ enum Action {
         out: PathBuf,
     },
     /// Merge COCO files (e.g. real plus synthetic): ids renumbered in input order, categories
-    /// unified by name, image paths rewritten relative to the output file.
+    /// unified by name, image paths rewritten relative to the output file. One input renumbers
+    /// it alone: categories from 1, as torchvision's detection models need (label 0 is their
+    /// background).
     Merge {
         /// Input COCO files, in order.
-        #[arg(required = true, num_args = 2..)]
+        #[arg(required = true, num_args = 1..)]
         inputs: Vec<PathBuf>,
         /// Output COCO file.
         #[arg(long)]

@@ -47,7 +47,9 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
     Annotations without area (empty boxes) are left out, since detection models refuse them, and
     so are crowd regions (``iscrowd`` 1), which torchvision's detection references also leave out
     of training (a model would learn them as one object); ``crowd=True`` keeps them.
-    ``transform(image, target)`` returns the pair transformed.
+    Labels are the category ids, so a file whose annotations use category id 0 (the background
+    label of torchvision's models) is refused; ``ballast-synth coco merge FILE --out NEW``
+    renumbers its categories from 1. ``transform(image, target)`` returns the pair transformed.
     """
 
     def __init__(
@@ -68,6 +70,16 @@ class CocoDetection(_TorchDataset):  # type: ignore[type-arg]
             self.categories: List[Dict[str, Any]] = coco.get("categories", [])
         except (KeyError, TypeError, ValueError) as e:
             raise BallastError(f"{self.coco_file}: not a COCO instance file ({_what(e)})") from None
+        for anns in self._anns.values():
+            for a in anns:
+                if a.get("category_id") == 0:
+                    # Labels are category ids, and torchvision's detection models take label 0
+                    # for background: those objects would be trained as "no object".
+                    raise BallastError(
+                        f"{self.coco_file}: annotation {a.get('id')} has category_id 0, which "
+                        "torchvision's detection models read as background; renumber the "
+                        f"categories from 1 with `ballast-synth coco merge {self.coco_file} --out NEW.json`"
+                    )
 
     def __len__(self) -> int:
         return len(self.images)
