@@ -105,6 +105,10 @@ impl DatasetLayout {
     /// place in one step, so readers see either nothing or the whole scene.
     pub fn commit_scene(&self, id: &str) -> Result<PathBuf, DatasetError> {
         let p = self.partial_dir(id);
+        // The marker says every file is whole: their data must reach the disk before it
+        // does, or a node losing power after the rename leaves a "complete" scene of empty
+        // or cut files that a resume skips.
+        sync_tree(&p)?;
         let marker = p.join(COMPLETE_MARKER);
         std::fs::write(&marker, format!("{id}\n")).map_err(|e| io_err(&marker, e))?;
         sync_dir(&p);
@@ -129,6 +133,36 @@ impl DatasetLayout {
 #[derive(Debug)]
 pub struct SceneLock {
     _file: std::fs::File,
+}
+
+/// Flushes every file under `dir` (and the folders' entries) to the disk. A failure to write
+/// back is an error, since the data may be lost; a filesystem that cannot sync at all is
+/// taken as it is.
+fn sync_tree(dir: &Path) -> Result<(), DatasetError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| io_err(dir, e))?;
+        let path = entry.path();
+        let kind = entry.file_type().map_err(|e| io_err(&path, e))?;
+        if kind.is_dir() {
+            sync_tree(&path)?;
+        } else if kind.is_file() {
+            let synced = std::fs::File::open(&path).and_then(|f| f.sync_all());
+            match synced {
+                Err(e)
+                    if !matches!(
+                        e.kind(),
+                        std::io::ErrorKind::Unsupported | std::io::ErrorKind::InvalidInput
+                    ) =>
+                {
+                    return Err(io_err(&path, format!("could not flush to disk: {e}")));
+                }
+                _ => {}
+            }
+        }
+    }
+    sync_dir(dir);
+    Ok(())
 }
 
 /// Flushes a folder's entries so a completed rename survives a crash (best effort: not every
@@ -197,9 +231,15 @@ mod tests {
         let p = l.begin_scene("s0").unwrap();
         assert!(!p.join("a.txt").exists());
         std::fs::write(p.join("b.txt"), "y").unwrap();
+        std::fs::create_dir_all(p.join("meshes")).unwrap();
+        std::fs::write(p.join("meshes/m.ply"), "z").unwrap();
         let fin = l.commit_scene("s0").unwrap();
         assert!(l.is_complete("s0"));
         assert_eq!(std::fs::read_to_string(fin.join("b.txt")).unwrap(), "y");
+        assert_eq!(
+            std::fs::read_to_string(fin.join("meshes/m.ply")).unwrap(),
+            "z"
+        );
         assert!(!p.exists());
     }
 
