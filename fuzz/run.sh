@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs every fuzz target (or those named) for SECONDS each on its saved corpus, two at a time,
 # under nice. Skips with a message (exit 0) when the nightly toolchain is missing; installs
-# cargo-fuzz into target/tools when it is missing (about a minute). Any crash, timeout (> 10 s
-# for one input) or RSS above 2 GB fails the run; the input is left in target/fuzz-artifacts/.
+# cargo-fuzz (a pinned version) into target/tools when it is missing (about a minute). Any
+# crash, timeout (> 10 s for one input) or RSS above 2 GB fails the run; the input is left in
+# target/fuzz-artifacts/.
 #
 #   fuzz/run.sh 30                 # what .ci/run does
 #   fuzz/run.sh 600 obj ply        # longer runs of some targets
@@ -29,9 +30,12 @@ if ! cargo +nightly --version >/dev/null 2>&1; then
   exit 0
 fi
 export PATH="$PWD/target/tools/cargo-fuzz/bin:$PATH"
-if ! cargo fuzz --version >/dev/null 2>&1; then
-  echo "fuzz: installing cargo-fuzz into target/tools/cargo-fuzz"
-  cargo +nightly install --quiet --locked cargo-fuzz --root target/tools/cargo-fuzz
+# One version, so a cargo-fuzz release cannot change what CI runs from one day to the next.
+cargo_fuzz_version=0.13.2
+if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $cargo_fuzz_version" ]; then
+  echo "fuzz: installing cargo-fuzz $cargo_fuzz_version into target/tools/cargo-fuzz"
+  cargo +nightly install --quiet --locked --force cargo-fuzz --version "$cargo_fuzz_version" \
+    --root target/tools/cargo-fuzz
 fi
 
 # The fuzz crate is its own workspace, so the root `cargo fmt --all` does not see it.
