@@ -1,11 +1,12 @@
 //! Fused point clouds: the depth passes of several views unprojected with their camera
-//! parameters into one cloud, each point with colour, a normal estimated from the depth map and
-//! the particle id (0 = fines or floor), downsampled deterministically and written as binary PLY.
+//! parameters into one cloud, each point with colour, the exact surface normal of the normal
+//! pass and the particle id (0 = fines or floor), downsampled deterministically and written as
+//! binary PLY.
 
 use std::io::Write;
 use std::path::Path;
 
-use ballast_mesh::vec3::{cross, sub};
+use ballast_mesh::vec3::sub;
 use ballast_render::camera::{Camera, Projection};
 
 use crate::{check_len, write_err, AnnotateError};
@@ -18,6 +19,8 @@ pub struct ViewPasses<'a> {
     pub depth: &'a [f32],
     /// Particle id of the first hit (0 = fines, floor or nothing).
     pub ids: &'a [u32],
+    /// World geometric normal of the first hit (zero where nothing was hit).
+    pub normals: &'a [[f32; 3]],
     /// 8-bit sRGB colour, 3 bytes per pixel.
     pub rgb: &'a [u8],
 }
@@ -54,52 +57,25 @@ fn unproject(cam: &Camera, u: f64, v: f64, z: f64) -> [f64; 3] {
     ]
 }
 
-/// Unprojects every valid pixel of one view. Normals come from the cross product of the depth
-/// map's neighbours along u and v (taken within the same particle, so edges do not smear
-/// normals across depth jumps), turned to face the camera.
+/// Unprojects every valid pixel of one view, each with the normal pass's normal turned to face
+/// the camera (the view direction where the pass has none).
 pub fn view_points(view: &ViewPasses<'_>) -> Result<Vec<Point>, AnnotateError> {
     let cam = view.camera;
     let (w, h) = (cam.width, cam.height);
     check_len("depth pass", view.depth.len(), w, h)?;
     check_len("id pass", view.ids.len(), w, h)?;
+    check_len("normal pass", view.normals.len(), w, h)?;
     check_len("rgb pixels", view.rgb.len() / 3, w, h)?;
-    let valid = |i: usize| view.depth[i].is_finite() && view.depth[i] > 0.0;
-    let world = |x: u32, y: u32| {
-        let i = (y * w + x) as usize;
-        unproject(cam, x as f64, y as f64, view.depth[i] as f64)
-    };
     let eye = cam.position();
     let mut out = Vec::new();
     for y in 0..h {
         for x in 0..w {
             let i = (y * w + x) as usize;
-            if !valid(i) {
+            let z = view.depth[i];
+            if !(z.is_finite() && z > 0.0) {
                 continue;
             }
-            let p = world(x, y);
-            let id = view.ids[i];
-            let neighbour = |dx: i64, dy: i64| {
-                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                    return None;
-                }
-                let j = (ny as u32 * w + nx as u32) as usize;
-                (valid(j) && view.ids[j] == id).then(|| world(nx as u32, ny as u32))
-            };
-            let du = match (neighbour(1, 0), neighbour(-1, 0)) {
-                (Some(a), Some(b)) => sub(a, b),
-                (Some(a), None) => sub(a, p),
-                (None, Some(b)) => sub(p, b),
-                (None, None) => [0.0; 3],
-            };
-            let dv = match (neighbour(0, 1), neighbour(0, -1)) {
-                (Some(a), Some(b)) => sub(a, b),
-                (Some(a), None) => sub(a, p),
-                (None, Some(b)) => sub(p, b),
-                (None, None) => [0.0; 3],
-            };
-            let mut n = cross(du, dv);
-            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            let p = unproject(cam, x as f64, y as f64, z as f64);
             let to_cam = match cam.projection {
                 Projection::Pinhole => sub([eye.x, eye.y, eye.z], p),
                 Projection::Orthographic => {
@@ -107,12 +83,14 @@ pub fn view_points(view: &ViewPasses<'_>) -> Result<Vec<Point>, AnnotateError> {
                     [-f.x, -f.y, -f.z]
                 }
             };
-            if len > 0.0 {
-                n = n.map(|c| c / len);
+            let m = view.normals[i].map(f64::from);
+            let len = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            let mut n = if len > 0.0 && len.is_finite() {
+                m.map(|c| c / len)
             } else {
                 let l = (to_cam[0].powi(2) + to_cam[1].powi(2) + to_cam[2].powi(2)).sqrt();
-                n = to_cam.map(|c| c / l);
-            }
+                to_cam.map(|c| c / l)
+            };
             if n[0] * to_cam[0] + n[1] * to_cam[1] + n[2] * to_cam[2] < 0.0 {
                 n = n.map(|c| -c);
             }
@@ -120,7 +98,7 @@ pub fn view_points(view: &ViewPasses<'_>) -> Result<Vec<Point>, AnnotateError> {
                 xyz: p.map(|c| c as f32),
                 rgb: [view.rgb[3 * i], view.rgb[3 * i + 1], view.rgb[3 * i + 2]],
                 normal: n.map(|c| c as f32),
-                particle_id: id as i32,
+                particle_id: view.ids[i] as i32,
             });
         }
     }
@@ -135,19 +113,44 @@ fn mix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Fuses views and keeps at most `target` points: a uniform random subset whose choice depends
-/// only on `seed` and each point's (view, order), so the result is independent of threads.
-/// With `footprint` (half sides x, y of a rectangle centred on the origin, metres) only points
-/// over it are kept: oblique views also see the floor far outside the sample, which would
-/// otherwise take most of the point budget.
+/// Which points of the views a fused cloud keeps.
+#[derive(Clone, Copy, Default)]
+pub struct Keep<'a> {
+    /// Half sides x, y of a rectangle centred on the origin, metres: only points over it are
+    /// kept. Oblique views also see the floor far outside the sample, which would otherwise
+    /// take most of the point budget.
+    pub footprint: Option<[f32; 2]>,
+    /// The height of an opaque surface (the fines) at world (x, y), `None` off it: points more
+    /// than [`BELOW_SURFACE_M`] under it are left out. An oblique ray that enters the sample
+    /// through its open side passes under the one-sided fines sheet and hits the floor or a
+    /// stone's buried face, which no camera could see through real fines.
+    pub surface: Option<&'a dyn Fn(f64, f64) -> Option<f64>>,
+}
+
+/// How far under [`Keep::surface`] a point may lie and still count as on it, metres: points of
+/// the surface itself unproject onto it within about a micrometre, and the floor the renderer
+/// puts under the fines lies 0.1 mm below their lowest level.
+pub const BELOW_SURFACE_M: f64 = 2e-5;
+
+/// Fuses views and keeps at most `target` of the points that `keep` admits: a uniform random
+/// subset whose choice depends only on `seed` and each point's (view, order), so the result is
+/// independent of threads.
 pub fn fuse(
     views: &[ViewPasses<'_>],
     target: usize,
     seed: u64,
-    footprint: Option<[f32; 2]>,
+    keep: Keep<'_>,
 ) -> Result<Vec<Point>, AnnotateError> {
-    let inside =
-        |p: &Point| footprint.is_none_or(|[hx, hy]| p.xyz[0].abs() <= hx && p.xyz[1].abs() <= hy);
+    let inside = |p: &Point| {
+        let over = keep
+            .footprint
+            .is_none_or(|[hx, hy]| p.xyz[0].abs() <= hx && p.xyz[1].abs() <= hy);
+        let [x, y, z] = p.xyz.map(f64::from);
+        over && keep
+            .surface
+            .and_then(|s| s(x, y))
+            .is_none_or(|h| z >= h - BELOW_SURFACE_M)
+    };
     let mut keyed: Vec<(u64, Point)> = Vec::new();
     for (v, view) in views.iter().enumerate() {
         for (k, p) in view_points(view)?.into_iter().enumerate() {
@@ -160,7 +163,8 @@ pub fn fuse(
         keyed.select_nth_unstable_by_key(target, |e| e.0);
         keyed.truncate(target);
     }
-    // A stable, meaningful order: by view and pixel (the hash keys are unique per point).
+    // A stable order that does not depend on the thread count: the hash keys are unique per
+    // point, so views and pixels come interleaved.
     keyed.sort_unstable_by_key(|e| e.0);
     Ok(keyed.into_iter().map(|e| e.1).collect())
 }
@@ -307,10 +311,13 @@ mod tests {
         }
         let ids = vec![0u32; 32 * 24];
         let rgb = vec![128u8; 32 * 24 * 3];
+        // The pass's normals face away from the camera here: the cloud turns them to face it.
+        let normals = vec![[0.0f32, 0.0, -1.0]; 32 * 24];
         let pts = view_points(&ViewPasses {
             camera: &cam,
             depth: &depth,
             ids: &ids,
+            normals: &normals,
             rgb: &rgb,
         })
         .unwrap();
@@ -329,19 +336,40 @@ mod tests {
             camera: &cam,
             depth: &depth,
             ids: &ids,
+            normals: &normals,
             rgb: &rgb,
         }];
-        let fused = fuse(&view, 100, 7, None).unwrap();
+        let fused = fuse(&view, 100, 7, Keep::default()).unwrap();
         assert_eq!(fused.len(), 100);
-        assert_eq!(fused, fuse(&view, 100, 7, None).unwrap());
+        assert_eq!(fused, fuse(&view, 100, 7, Keep::default()).unwrap());
         // A footprint keeps the points over it only.
-        let all = fuse(&view, usize::MAX, 7, None).unwrap();
+        let all = fuse(&view, usize::MAX, 7, Keep::default()).unwrap();
         let half = [0.25f32, 0.1];
         let over = |p: &&Point| p.xyz[0].abs() <= half[0] && p.xyz[1].abs() <= half[1];
-        let cropped = fuse(&view, usize::MAX, 7, Some(half)).unwrap();
+        let footprint = Keep {
+            footprint: Some(half),
+            ..Keep::default()
+        };
+        let cropped = fuse(&view, usize::MAX, 7, footprint).unwrap();
         let want: Vec<&Point> = all.iter().filter(over).collect();
         assert!(!want.is_empty() && want.len() < all.len());
         assert_eq!(cropped.iter().collect::<Vec<_>>(), want);
+        // Under a surface that covers x > 0 at 1 mm, the floor there is hidden; where the
+        // surface lies at the floor's own height (x <= 0), the floor is its surface and stays.
+        let surface = |x: f64, _y: f64| Some(if x > 0.0 { 1e-3 } else { 1e-5 });
+        let clipped = fuse(
+            &view,
+            usize::MAX,
+            7,
+            Keep {
+                surface: Some(&surface),
+                ..Keep::default()
+            },
+        )
+        .unwrap();
+        let want: Vec<&Point> = all.iter().filter(|p| p.xyz[0] <= 0.0).collect();
+        assert!(!want.is_empty() && want.len() < all.len());
+        assert_eq!(clipped.iter().collect::<Vec<_>>(), want);
     }
 
     #[test]

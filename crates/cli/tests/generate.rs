@@ -112,8 +112,8 @@ fn pycocotools_masks_equal_the_instance_pass_and_plyfile_reads_the_clouds() {
     check_with_python_tools(reference());
 }
 
-/// Reads the fixed-layout binary PLY our point clouds use: (xyz, particle id) per point.
-fn read_cloud(path: &Path) -> Vec<([f32; 3], i32)> {
+/// Reads the fixed-layout binary PLY our point clouds use: (xyz, normal, particle id) per point.
+fn read_cloud(path: &Path) -> Vec<([f32; 3], [f32; 3], i32)> {
     let bytes = std::fs::read(path).unwrap();
     let end = bytes
         .windows(11)
@@ -126,6 +126,7 @@ fn read_cloud(path: &Path) -> Vec<([f32; 3], i32)> {
             let f = |o: usize| f32::from_le_bytes(c[o..o + 4].try_into().unwrap());
             (
                 [f(0), f(4), f(8)],
+                [f(15), f(19), f(23)],
                 i32::from_le_bytes(c[27..31].try_into().unwrap()),
             )
         })
@@ -176,41 +177,87 @@ fn point_triangle_distance(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -
     at(vb * denom, vc * denom)
 }
 
+/// Every point of a particle lies on its mesh with that surface's normal (the normal pass's,
+/// not one estimated from the depth map, which was 2.4 degrees off at the median and over 10
+/// degrees for a fifth of the points), and no point lies under the fines: an oblique view
+/// that looks in through the sample's open side sees the floor and buried faces under the
+/// one-sided fines sheet, which no camera could see through real fines.
 #[test]
-fn cloud_points_with_a_particle_id_lie_within_a_millimetre_of_its_mesh() {
-    let d = reference().join("scenes/s00000-fi7");
-    let cloud = read_cloud(&d.join("pointcloud.ply"));
-    let mut checked = 0;
-    let mut meshes = BTreeMap::new();
-    for (i, (p, id)) in cloud.iter().enumerate() {
-        // Every 7th point keeps the brute-force distance cheap.
-        if *id == 0 || i % 7 != 0 {
-            continue;
+fn cloud_points_lie_on_their_mesh_with_its_normal_and_none_under_the_fines() {
+    for scene in ["s00000-fi7", "s00001-fi39"] {
+        let d = reference().join("scenes").join(scene);
+        let cloud = read_cloud(&d.join("pointcloud.ply"));
+        let doc: SceneDocument =
+            serde_json::from_slice(&std::fs::read(d.join("scene.json")).unwrap()).unwrap();
+        let fines = &doc.pile.fines;
+        let mut under = 0;
+        for (p, _, _) in &cloud {
+            let [x, y, z] = p.map(f64::from);
+            // The rendered surface is the analytic one sampled on a grid of a few mm.
+            if z < fines.surface_at(x, y) - 1e-3 {
+                under += 1;
+            }
         }
-        let mesh = meshes.entry(*id).or_insert_with(|| {
-            ballast_mesh::read(
-                &d.join(format!("meshes/particle_{id:05}.ply")),
-                ballast_core::Unit::M,
-            )
-            .unwrap()
-        });
-        let q = [p[0] as f64, p[1] as f64, p[2] as f64];
-        let dist = mesh
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|k| mesh.vertices[k as usize]);
-                point_triangle_distance(q, a, b, c)
-            })
-            .fold(f64::INFINITY, f64::min);
-        assert!(
-            dist <= 1e-3,
-            "point {i} of particle {id} is {:.2} mm from its mesh",
-            dist * 1e3
+        assert_eq!(
+            under,
+            0,
+            "{scene}: {under} of {} points under the fines",
+            cloud.len()
         );
-        checked += 1;
+
+        let (mut checked, mut off) = (0, 0);
+        let mut meshes = BTreeMap::new();
+        for (i, (p, n, id)) in cloud.iter().enumerate() {
+            // Every 7th point keeps the brute-force distance cheap.
+            if *id == 0 || i % 7 != 0 {
+                continue;
+            }
+            let mesh = meshes.entry(*id).or_insert_with(|| {
+                ballast_mesh::read(
+                    &d.join(format!("meshes/particle_{id:05}.ply")),
+                    ballast_core::Unit::M,
+                )
+                .unwrap()
+            });
+            let q = [p[0] as f64, p[1] as f64, p[2] as f64];
+            let (dist, tri) = mesh
+                .triangles
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|k| mesh.vertices[k as usize]);
+                    (point_triangle_distance(q, a, b, c), [a, b, c])
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .unwrap();
+            assert!(
+                dist <= 1e-3,
+                "{scene}: point {i} of particle {id} is {:.2} mm from its mesh",
+                dist * 1e3
+            );
+            let [a, b, c] = tri;
+            let (u, v) = (
+                [0, 1, 2].map(|k| b[k] - a[k]),
+                [0, 1, 2].map(|k| c[k] - a[k]),
+            );
+            let m = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            let cos = (m[0] * n[0] as f64 + m[1] * n[1] as f64 + m[2] * n[2] as f64)
+                / (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            // A point on an edge may be nearest to the face beside the one the ray hit.
+            if cos.abs() < 1f64.to_radians().cos() {
+                off += 1;
+            }
+            checked += 1;
+        }
+        assert!(checked > 100, "{scene}: only {checked} points checked");
+        assert!(
+            off * 100 <= checked * 3,
+            "{scene}: {off} of {checked} normals more than 1 degree from their mesh's"
+        );
     }
-    assert!(checked > 100, "only {checked} points checked");
 }
 
 #[test]

@@ -10,7 +10,7 @@ use ballast_annotate::masks::{
     id_pixel_counts, instance_masks, unburied_fraction, visible_fraction, DropCounts, InstanceMask,
     LabelRule, MaskFilter,
 };
-use ballast_annotate::pointcloud::{fuse, write_ply, ViewPasses};
+use ballast_annotate::pointcloud::{fuse, write_ply, Keep, ViewPasses};
 use ballast_annotate::silhouette::silhouette;
 use ballast_annotate::{exr_io, heightmap, overlay};
 use ballast_coco::{Annotation, Image, Segmentation};
@@ -780,16 +780,23 @@ fn export(
                 camera: &r.view.camera,
                 depth: &r.passes.depth,
                 ids: &r.passes.instance,
+                normals: &r.passes.normal,
                 rgb: &r.rgb,
             })
             .collect();
-        // The sample only: the container's footprint, not the floor the ring sees beyond it.
+        // The sample only: the container's footprint, not the floor the ring sees beyond it,
+        // and nothing the ring sees under the fines through the sample's open side.
         let size = plan.render.container.size;
+        let fines = plan.render.fines.as_ref();
+        let surface = |x: f64, y: f64| fines.and_then(|f| f.height_at(x, y));
         let cloud = fuse(
             &fused,
             config.annotate.pointcloud_points,
             recipe.render_seed,
-            Some([size[0] / 2.0, size[1] / 2.0]),
+            Keep {
+                footprint: Some([size[0] / 2.0, size[1] / 2.0]),
+                surface: Some(&surface),
+            },
         )
         .map_err(|e| e.to_string())?;
         points_3d = cloud.len();

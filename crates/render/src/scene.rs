@@ -115,6 +115,30 @@ pub struct HeightField {
     pub material: u32,
 }
 
+impl HeightField {
+    /// Height of the rendered surface at world (x, y), metres: the triangle of its cell that
+    /// holds the point (cells split along the (i, j)-(i+1, j+1) diagonal, as the renderer
+    /// triangulates them). `None` outside the grid.
+    pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
+        let cell = f64::from(self.cell);
+        let u = (x - f64::from(self.origin[0])) / cell;
+        let v = (y - f64::from(self.origin[1])) / cell;
+        let (nx, ny) = (self.nx as usize, self.ny as usize);
+        if !(u >= 0.0 && v >= 0.0 && u <= (nx - 1) as f64 && v <= (ny - 1) as f64) {
+            return None;
+        }
+        let i = (u.floor() as usize).min(nx - 2);
+        let j = (v.floor() as usize).min(ny - 2);
+        let (fx, fy) = (u - i as f64, v - j as f64);
+        let h = |di: usize, dj: usize| f64::from(self.heights[(j + dj) * nx + i + di]);
+        Some(if fx >= fy {
+            h(0, 0) + fx * (h(1, 0) - h(0, 0)) + fy * (h(1, 1) - h(1, 0))
+        } else {
+            h(0, 0) + fy * (h(0, 1) - h(0, 0)) + fx * (h(1, 1) - h(0, 1))
+        })
+    }
+}
+
 /// The container: floor centred on the origin at z = 0; transparent walls (not rendered).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -266,6 +266,45 @@ mod tests {
         }
     }
 
+    /// `HeightField::height_at` (what the point cloud clips by) is the surface the renderer
+    /// hits: a vertical ray at any (x, y) meets it there.
+    #[test]
+    fn height_at_is_where_a_vertical_ray_hits_the_field() {
+        let (nx, ny) = (13u32, 9u32);
+        let heights: Vec<f32> = (0..nx * ny)
+            .map(|k| 0.01 * (((k % nx) as f32 * 1.3).sin() * ((k / nx) as f32 * 0.9).cos()) + 0.02)
+            .collect();
+        let hf = HeightField {
+            origin: [-0.06, -0.04],
+            cell: 0.01,
+            nx,
+            ny,
+            heights,
+            material: 0,
+        };
+        let acc = HeightFieldAccel::new(&hf);
+        let mut rng = ballast_core::Rng::from_seed(11);
+        for _ in 0..20_000 {
+            let (x, y) = (rng.range(-0.0599, 0.0599), rng.range(-0.0399, 0.0399));
+            let (t, _) = acc
+                .intersect(
+                    Vec3A::new(x as f32, y as f32, 1.0),
+                    -Vec3A::Z,
+                    f32::INFINITY,
+                )
+                .expect("a vertical ray over the grid hits it");
+            let h = hf.height_at(x, y).unwrap();
+            assert!(
+                (1.0 - f64::from(t) - h).abs() < 2e-6,
+                "({x}, {y}): hit {} against {h}",
+                1.0 - t
+            );
+        }
+        for (x, y) in [(-0.0601, 0.0), (0.0, 0.0401), (0.07, -0.05)] {
+            assert_eq!(hf.height_at(x, y), None);
+        }
+    }
+
     #[test]
     fn dda_hits_equal_the_triangulated_grid_hits() {
         let (nx, ny) = (23u32, 17u32);
