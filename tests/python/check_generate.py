@@ -114,6 +114,8 @@ for scene in sorted(os.listdir(os.path.join(root, "scenes"))):
             ])
             pts = local @ rot.T + np.array(p["translation"])
         b = boxes[pid]
+        if abs(np.linalg.det(np.array(b["axes"])) - 1) > 1e-9:
+            sys.exit(f"{scene}: particle {pid}: box axes {b['axes']} are not a rotation (left-handed?)")
         local = (pts - np.array(b["center"])) @ np.array(b["axes"]).T
         half = np.array(b["size"]) / 2
         reach = np.abs(local).max(axis=0)

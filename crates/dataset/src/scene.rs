@@ -939,7 +939,7 @@ fn boxes_3d(particles: &[&Particle], lib: &Library) -> Result<Value, String> {
         });
         let centre = p.to_world(centre_local);
         let origin = p.to_world([0.0; 3]);
-        let axes: Vec<[f64; 3]> = fb
+        let mut axes: Vec<[f64; 3]> = fb
             .axes
             .iter()
             .map(|a| {
@@ -949,11 +949,24 @@ fn boxes_3d(particles: &[&Particle], lib: &Library) -> Result<Value, String> {
                 [d[0] / n, d[1] / n, d[2] / n]
             })
             .collect();
+        // The principal axes' signs are arbitrary, so a tenth of the frames came out
+        // left-handed, which rotation libraries (scipy's from_matrix, quaternion and yaw
+        // conversions) refuse. The box is symmetric: turning the third axis round changes
+        // nothing else.
+        let [a0, a1, a2] = [axes[0], axes[1], axes[2]];
+        let c = [
+            a0[1] * a1[2] - a0[2] * a1[1],
+            a0[2] * a1[0] - a0[0] * a1[2],
+            a0[0] * a1[1] - a0[1] * a1[0],
+        ];
+        if c[0] * a2[0] + c[1] * a2[1] + c[2] * a2[2] < 0.0 {
+            axes[2] = a2.map(|v| -v);
+        }
         let size: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]) * p.scale).collect();
         boxes.push(json!({"particle_id": p.id, "center": centre, "axes": axes, "size": size}));
     }
     Ok(
-        json!({"convention": "center (m, world); axes: unit vectors (rows) of the box frame; size: full extents (m) along each axis", "boxes": boxes}),
+        json!({"convention": "center (m, world); axes: unit vectors (rows) of a right-handed box frame (a rotation matrix's rows); size: full extents (m) along each axis", "boxes": boxes}),
     )
 }
 
