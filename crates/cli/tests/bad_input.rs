@@ -94,7 +94,27 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
             "1000000000",
         ),
         ("[render]\nspp = 4294967295\n", "render.spp", "4294967295"),
+        // A kilometre floor asked the fines grid for a terabyte and aborted.
+        (
+            "[pile]\ncontainer_m = [1000, 1000]\n",
+            "pile.container_m",
+            "[1000, 1000]",
+        ),
+        ("[pile]\nfriction = nan\n", "pile.friction", "NaN"),
+        ("[pile]\nrestitution = inf\n", "pile.restitution", "inf"),
+        // Found only at the first scene, these left the folder pinned to them.
+        ("[pile]\nshakes = 100\n", "pile.shakes", "at most 37"),
+        (
+            "gradations = [\"nocoarse.toml\"]\n",
+            "gradations[0]",
+            "coarse",
+        ),
     ] {
+        std::fs::write(
+            dir.path().join("nocoarse.toml"),
+            "name = \"nocoarse\"\nsieves_mm = [9.5, 4.75, 0.075]\npassing = [100, 50, 10]\n",
+        )
+        .unwrap();
         let cfg = dir.path().join("c.toml");
         std::fs::write(&cfg, body).unwrap();
         fails(
@@ -108,8 +128,8 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
             &[key, value],
         );
         assert!(
-            !dir.path().join("ds/scenes").exists(),
-            "{key}: work was started"
+            !dir.path().join("ds").exists(),
+            "{key}: the output folder was made (and pinned to the bad config)"
         );
     }
     fails(

@@ -555,6 +555,15 @@ impl Config {
                 "must be positive",
             ));
         }
+        if let Some(f) = p.friction.filter(|f| !(f.is_finite() && *f >= 0.0)) {
+            return Err(bad("pile.friction", f, "must be a finite number >= 0"));
+        }
+        if let Some(r) = p
+            .restitution
+            .filter(|r| !(r.is_finite() && (0.0..=1.0).contains(r)))
+        {
+            return Err(bad("pile.restitution", r, "must be in [0, 1]"));
+        }
         if let Some(n) = p
             .fines_porosity
             .filter(|n| !(n.is_finite() && (0.0..1.0).contains(n)))
@@ -590,6 +599,13 @@ impl Config {
                     "pile.container_m",
                     format!("[{x}, {y}]"),
                     "both sides must be positive",
+                ));
+            }
+            if x.max(y) > ballast_pile::MAX_CONTAINER_M {
+                return Err(bad(
+                    "pile.container_m",
+                    format!("[{x}, {y}]"),
+                    &format!("each side {}", ballast_pile::CONTAINER_LIMIT),
                 ));
             }
         }

@@ -323,6 +323,15 @@ fn gradation_error(request: &GenerateRequest, i: usize, e: GradingError) -> Gene
     }
 }
 
+/// The config's name in messages: its file, or what stands for it.
+fn config_name(request: &GenerateRequest) -> String {
+    match &request.config {
+        ConfigSource::Default => "config".to_string(),
+        ConfigSource::Value { name, .. } => name.clone(),
+        ConfigSource::File(p) => p.display().to_string(),
+    }
+}
+
 /// Where the gradations were given: `None` for the `fi` override, else the config (its file
 /// and the line of `gradations`).
 fn gradations_at(request: &GenerateRequest) -> Option<String> {
@@ -654,6 +663,35 @@ pub fn generate(
         .map(|(i, g)| g.resolve(&base).map_err(|e| gradation_error(request, i, e)))
         .collect::<Result<_, _>>()?;
     check_gradation_names(request, &gradations)?;
+    // What a scene's pile would refuse is refused now: found at the first scene, it left a
+    // folder pinned to the bad settings, which refused the corrected config.
+    for (i, g) in gradations.iter().enumerate() {
+        crate::scene::check_pile(&config, g).map_err(|e| match e {
+            ballast_pile::PileError::Grading(e) => gradation_error(request, i, e),
+            ballast_pile::PileError::InvalidConfig {
+                field,
+                value,
+                reason,
+            } => {
+                // The pile's names for the settings this config sets.
+                let key = match field {
+                    "shake.count" => "shakes",
+                    "container.width" | "container.depth" => "container_m",
+                    "fines.porosity" => "fines_porosity",
+                    "fines.displacement_rms" => "fines_displacement_rms_m",
+                    "fines.displacement_modes" => "fines_displacement_modes",
+                    "fines.displacement_max_wave" => "fines_displacement_max_wave",
+                    "density" => "density_kg_m3",
+                    other => other,
+                };
+                GenerateError::Other(format!(
+                    "{}: `pile.{key}` = {value}: {reason}",
+                    config_name(request)
+                ))
+            }
+            other => GenerateError::Other(format!("{}: pile: {other}", config_name(request))),
+        })?;
+    }
     // Nothing is written into a folder that turns out to be another dataset's (or no
     // dataset's) before the pins are checked.
     std::fs::create_dir_all(&layout.root)

@@ -16,7 +16,7 @@ use ballast_annotate::{exr_io, heightmap, overlay};
 use ballast_coco::{Annotation, Image, Segmentation};
 use ballast_grading::{Gradation, SIEVES};
 use ballast_mesh::TriMesh;
-use ballast_pile::{build_scene, Particle, SceneSpec};
+use ballast_pile::{build_scene, Particle, PileError, SceneSpec};
 use ballast_render::camera::{Camera, ViewRole};
 use ballast_render::light::LightSetup;
 use ballast_render::passes::{render_passes, Passes};
@@ -229,6 +229,12 @@ fn pile_spec(config: &Config, gradation: &Gradation, index: u64) -> SceneSpec {
         .fines_displacement_max_wave
         .unwrap_or(f.displacement_max_wave);
     spec
+}
+
+/// Checks what the pile of any scene of `gradation` would refuse (settings, a coarse part),
+/// without building one.
+pub(crate) fn check_pile(config: &Config, gradation: &Gradation) -> Result<(), PileError> {
+    pile_spec(config, gradation, 0).validate().map(|_| ())
 }
 
 /// Samples the recipe and the pile's specification (plan), builds and settles the pile

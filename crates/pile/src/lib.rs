@@ -250,6 +250,15 @@ impl Default for FinesConfig {
     }
 }
 
+/// Longest side of a container, m. The fines stage keeps a few f64 per 2 mm cell of the floor
+/// (6.25 million cells at 5 m, hundreds of MB with the render's copy), so a side of a
+/// kilometre asked for a terabyte and aborted; a track bed's sample box is well under this.
+pub const MAX_CONTAINER_M: f64 = 5.0;
+
+/// Why [`MAX_CONTAINER_M`] bounds the container, for error messages.
+pub const CONTAINER_LIMIT: &str =
+    "must be at most 5 m: the fines grid of 2 mm cells would not fit in memory";
+
 /// Settings of the pile stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PileConfig {
@@ -353,6 +362,18 @@ impl PileConfig {
         }
         pos("container.width", self.container.width)?;
         pos("container.depth", self.container.depth)?;
+        for (field, v) in [
+            ("container.width", self.container.width),
+            ("container.depth", self.container.depth),
+        ] {
+            if v > MAX_CONTAINER_M {
+                return Err(PileError::InvalidConfig {
+                    field,
+                    value: format!("{v} m"),
+                    reason: CONTAINER_LIMIT,
+                });
+            }
+        }
         pos("container.wall_height", self.container.wall_height)?;
         pos("density", self.density)?;
         nonneg("friction", self.friction)?;
@@ -384,6 +405,24 @@ impl PileConfig {
         }
         if self.shake.count > 0 {
             pos("shake.period_s", self.shake.period_s)?;
+        }
+        // Past this, the settle runs into its step cap, whose error could only advise raising
+        // a cap no config or flag exposes.
+        let shaking = self.drop_time_s + f64::from(self.shake.count) * self.shake.period_s;
+        let budget = 0.5 * self.max_steps as f64 * self.dt;
+        if shaking > budget {
+            let most = ((budget - self.drop_time_s) / self.shake.period_s)
+                .floor()
+                .max(0.0);
+            return Err(PileError::InvalidConfig {
+                field: "shake.count",
+                value: format!(
+                    "{} (at most {most} shakes of {} s after the {} s drop)",
+                    self.shake.count, self.shake.period_s, self.drop_time_s
+                ),
+                reason: "the drop and the shakes may take at most half of the steps a settle \
+                         may simulate, leaving the rest for the pile to come to rest",
+            });
         }
         nonneg("drop_time_s", self.drop_time_s)?;
         pos("rest_speed", self.rest_speed)?;

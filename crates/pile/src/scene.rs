@@ -155,9 +155,54 @@ pub struct Scene {
     pub target_coarse_median: f64,
 }
 
+impl SceneSpec {
+    /// Checks everything [`build_scene`] would refuse before it samples: the pile settings,
+    /// a coarse part in the gradation, the count range or depth. Cheap, so a dataset can check
+    /// every gradation's scenes before it writes anything.
+    pub fn validate(&self) -> Result<f64, PileError> {
+        self.config.validate()?;
+        let grad = &self.gradation;
+        let median = grad.coarse_median().ok_or_else(|| {
+            PileError::Grading(ballast_grading::GradingError::NoCoarsePart {
+                name: grad.name.clone(),
+                passing: grad.passing(ballast_grading::COARSE_LIMIT_M),
+            })
+        })?;
+        match self.layout {
+            Layout::Paper | Layout::Sparse => {
+                if self.count.0 == 0 || self.count.0 > self.count.1 {
+                    return Err(PileError::InvalidConfig {
+                        field: "count",
+                        value: format!("{}..{}", self.count.0, self.count.1),
+                        reason: "must be a range 1 <= min <= max",
+                    });
+                }
+            }
+            Layout::Dense => {
+                if !depth_layers_ok(self.depth_layers) {
+                    return Err(PileError::InvalidConfig {
+                        field: "depth_layers",
+                        value: format!("{}", self.depth_layers),
+                        reason: "must be more than 0 and at most 20",
+                    });
+                }
+                if !(self.coarse_porosity.is_finite() && (0.0..1.0).contains(&self.coarse_porosity))
+                {
+                    return Err(PileError::InvalidConfig {
+                        field: "coarse_porosity",
+                        value: format!("{}", self.coarse_porosity),
+                        reason: "must be in [0, 1)",
+                    });
+                }
+            }
+        }
+        Ok(median)
+    }
+}
+
 /// Samples and builds the pile of one scene.
 pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> {
-    spec.config.validate()?;
+    let median = spec.validate()?;
     let dims: Vec<ShapeDims> = lib
         .shapes
         .iter()
@@ -174,48 +219,17 @@ pub fn build_scene(lib: &Library, spec: &SceneSpec) -> Result<Scene, PileError> 
         })
         .collect();
     let grad = &spec.gradation;
-    let median = grad.coarse_median().ok_or_else(|| {
-        PileError::Grading(ballast_grading::GradingError::NoCoarsePart {
-            name: grad.name.clone(),
-            passing: grad.passing(ballast_grading::COARSE_LIMIT_M),
-        })
-    })?;
     let target = match spec.layout {
-        Layout::Paper | Layout::Sparse => {
-            if spec.count.0 == 0 || spec.count.0 > spec.count.1 {
-                return Err(PileError::InvalidConfig {
-                    field: "count",
-                    value: format!("{}..{}", spec.count.0, spec.count.1),
-                    reason: "must be a range 1 <= min <= max",
-                });
-            }
-            SampleTarget::Count {
-                min: spec.count.0,
-                max: spec.count.1,
-            }
-        }
-        Layout::Dense => {
-            if !depth_layers_ok(spec.depth_layers) {
-                return Err(PileError::InvalidConfig {
-                    field: "depth_layers",
-                    value: format!("{}", spec.depth_layers),
-                    reason: "must be more than 0 and at most 20",
-                });
-            }
-            if !(spec.coarse_porosity.is_finite() && (0.0..1.0).contains(&spec.coarse_porosity)) {
-                return Err(PileError::InvalidConfig {
-                    field: "coarse_porosity",
-                    value: format!("{}", spec.coarse_porosity),
-                    reason: "must be in [0, 1)",
-                });
-            }
-            SampleTarget::CoarseMass(coarse_mass_for_depth(
-                spec.depth_layers * median,
-                spec.config.container.area(),
-                spec.coarse_porosity,
-                spec.config.density,
-            ))
-        }
+        Layout::Paper | Layout::Sparse => SampleTarget::Count {
+            min: spec.count.0,
+            max: spec.count.1,
+        },
+        Layout::Dense => SampleTarget::CoarseMass(coarse_mass_for_depth(
+            spec.depth_layers * median,
+            spec.config.container.area(),
+            spec.coarse_porosity,
+            spec.config.density,
+        )),
     };
     let key = SeedKey::new(spec.seed, spec.scene, "sampling");
     let sample = sample_coarse(grad, &dims, target, spec.config.density, key)?;
