@@ -368,3 +368,68 @@ fn a_negative_threshold_and_a_half_given_scheduler_shard_are_named() {
     );
     assert!(!out.exists());
 }
+
+/// An output named like an input, or like any file that is not one of its own kind, is
+/// refused and left as it is: these each replaced hand-made or generated work, exit 0.
+#[test]
+fn an_output_that_would_overwrite_an_input_or_a_foreign_file_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let coco =
+        serde_json::json!({"images": [{"id": 1, "file_name": "a.png", "width": 8, "height": 8}],
+        "annotations": [], "categories": [{"id": 1, "name": "ballast"}]})
+        .to_string();
+    std::fs::write(d.join("a.json"), &coco).unwrap();
+    std::fs::write(d.join("dataset.json"), "{\"format\": \"x\"}").unwrap();
+    let maps = d.join("maps");
+    std::fs::create_dir_all(&maps).unwrap();
+    image::GrayImage::from_pixel(8, 8, image::Luma([1]))
+        .save(maps.join("a.png"))
+        .unwrap();
+    let via = d.join("via.json");
+    std::fs::write(&via, "{\"_via_img_metadata\": {}}").unwrap();
+    let before = |p: &Path| std::fs::read(p).unwrap();
+    let (a, map, ds) = (d.join("a.json"), maps.join("a.png"), d.join("dataset.json"));
+    let (a0, map0, ds0, via0) = (before(&a), before(&map), before(&ds), before(&via));
+
+    fails(
+        bin().args(["coco", "merge", s(&a), s(&a), "--out", s(&a)]),
+        &["--out", "a.json", "is the input"],
+    );
+    fails(
+        bin().args([
+            "coco",
+            "from-via",
+            s(&via),
+            "--images",
+            s(d),
+            "--out",
+            s(&via),
+        ]),
+        &["--out", "via.json", "is the input"],
+    );
+    fails(
+        bin().args(["coco", "from-masks", s(&maps), "--out", s(&map)]),
+        &["--out", "a.png", "not a JSON file"],
+    );
+    std::fs::copy(&a, d.join("train.json")).unwrap();
+    fails(
+        bin().args(["coco", "split", s(&d.join("train.json")), "--out", s(d)]),
+        &["--out", "train.json", "is the input"],
+    );
+    fails(
+        bin().args(["report", s(d), "--out", s(&ds)]),
+        &["--out", "dataset.json", ".html"],
+    );
+    let page = d.join("notes.html");
+    std::fs::write(&page, "<html>my notes</html>").unwrap();
+    fails(
+        bin().args(["report", s(d), "--out", s(&page)]),
+        &["notes.html", "not a ballast-synth report"],
+    );
+    assert_eq!(before(&page), b"<html>my notes</html>");
+    assert_eq!(
+        (before(&a), before(&map), before(&ds), before(&via)),
+        (a0, map0, ds0, via0)
+    );
+}

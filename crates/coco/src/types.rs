@@ -5,7 +5,7 @@
 // A reader of untrusted files (issue 17): no unwrap, expect or unchecked indexing.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use std::io::{BufReader, BufWriter, Write};
+use std::io::BufReader;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -271,15 +271,15 @@ pub fn parse_results(text: &str) -> Result<Vec<Annotation>, String> {
     Ok(results)
 }
 
-/// Writes any serialisable value as compact JSON, creating parent folders.
+/// Writes any serialisable value as compact JSON, creating parent folders. Through a
+/// temporary file and a rename: a full disk or a kill mid-write leaves an earlier file of that
+/// name whole, where writing in place truncated it first.
 pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), CocoError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| CocoError::io(dir, e))?;
     }
-    let f = std::fs::File::create(path).map_err(|e| CocoError::io(path, e))?;
-    let mut w = BufWriter::new(f);
-    serde_json::to_writer(&mut w, v).map_err(|e| CocoError::json(path, e))?;
-    w.flush().map_err(|e| CocoError::io(path, e))
+    let bytes = serde_json::to_vec(v).map_err(|e| CocoError::json(path, e))?;
+    ballast_core::files::write_atomic(path, &bytes).map_err(|e| CocoError::io(path, e))
 }
 
 #[cfg(test)]

@@ -63,9 +63,25 @@ fn write_temp(path: &Path, bytes: &[u8]) -> std::io::Result<PathBuf> {
 
 /// Writes `bytes` to `path` through a temporary file and a rename, so the file is never seen
 /// half written and an interrupted write leaves the old file as it was.
+///
+/// A symbolic link is written through (its target is replaced, the link kept), as a plain
+/// write would; something that is not a regular file (a device, a pipe, a folder) is refused
+/// rather than replaced by one: a rename over `/dev/full` replaced the device.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = write_temp(path, bytes)?;
-    std::fs::rename(&tmp, path).inspect_err(|_| {
+    let target = match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(path)?,
+        _ => path.to_path_buf(),
+    };
+    if let Ok(m) = std::fs::metadata(&target) {
+        if !m.is_file() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "not a regular file; it is left as it is",
+            ));
+        }
+    }
+    let tmp = write_temp(&target, bytes)?;
+    std::fs::rename(&tmp, &target).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
     })
 }
@@ -183,6 +199,41 @@ pub fn remove_stale_temps(dir: &Path) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(unix)]
+    #[test]
+    fn an_atomic_write_goes_through_a_link_and_leaves_a_pipe_alone() {
+        use std::os::unix::fs::FileTypeExt;
+        let d = tempfile::tempdir().unwrap();
+        let real = d.path().join("real.json");
+        std::fs::write(&real, b"old").unwrap();
+        let link = d.path().join("link.json");
+        std::os::unix::fs::symlink(&real, &link).unwrap();
+        write_atomic(&link, b"new").unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&real).unwrap(), b"new");
+        let fifo = d.path().join("pipe");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .is_ok_and(|s| s.success());
+        if made {
+            let e = write_atomic(&fifo, b"x").unwrap_err();
+            assert!(e.to_string().contains("not a regular file"), "{e}");
+            assert!(std::fs::symlink_metadata(&fifo)
+                .unwrap()
+                .file_type()
+                .is_fifo());
+        }
+        // Nothing but the file, the link and the pipe: no temporary left.
+        assert_eq!(
+            std::fs::read_dir(d.path()).unwrap().count(),
+            2 + usize::from(made)
+        );
+    }
 
     #[test]
     fn an_atomic_write_replaces_the_file_and_leaves_no_temporary() {

@@ -352,6 +352,21 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
         let mut morphology: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         if morph_path.exists() {
             let (h, mut rows) = read_csv(&morph_path)?;
+            // A cut or edited file dropped its broken columns' figures without a word.
+            if !h.iter().any(|n| n == "particle_id") {
+                return Err(invalid(&morph_path, "header lacks column \"particle_id\""));
+            }
+            if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != h.len()) {
+                return Err(invalid(
+                    &morph_path,
+                    format!(
+                        "line {}: {} fields, the header has {}",
+                        i + 2,
+                        r.len(),
+                        h.len()
+                    ),
+                ));
+            }
             // The paper's shape statistics are of the particles over 3/8 in. (section 4.1);
             // the file also holds the paper layout's labelled small particles.
             if let Some(c) = h.iter().position(|n| n == "size_mm") {
@@ -366,13 +381,21 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
                 if name == "particle_id" || name == "shape" {
                     continue;
                 }
-                let vals: Option<Vec<f64>> = rows
+                let vals: Vec<Option<f64>> = rows
                     .iter()
                     .map(|r| r.get(c).and_then(|s| s.parse::<f64>().ok()))
                     .collect();
-                if let Some(v) = vals {
-                    morphology.insert(name.clone(), v);
+                // A column of which no value is a number is text (a shape name): no figure.
+                if vals.iter().all(Option::is_none) {
+                    continue;
                 }
+                if let Some(i) = vals.iter().position(Option::is_none) {
+                    return Err(invalid(
+                        &morph_path,
+                        format!("line {}: column \"{name}\" is not a number", i + 2),
+                    ));
+                }
+                morphology.insert(name.clone(), vals.into_iter().flatten().collect());
             }
         }
         let inst = dir.join("instance.png");
@@ -493,6 +516,10 @@ fn denoised_name_of(name: &str) -> Option<String> {
     let (base, frame) = split_frame(name.strip_prefix("rgb_")?.strip_suffix(".png")?);
     Some(format!("rgb_{base}_denoised{frame}.png"))
 }
+
+/// The page's title element: `report --out` writes only over a file that has it, so it never
+/// replaces a file that is not an earlier report.
+pub const TITLE_TAG: &str = "<title>ballast dataset report</title>";
 
 /// Writes the report of the dataset in `root` to `out` (HTML) and its figures to
 /// `<out stem>_files/`.

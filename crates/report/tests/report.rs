@@ -67,6 +67,8 @@ fn report_embeds_every_figure_and_writes_them_beside_the_page() {
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
     let r = write_report(&dir.path().join("ds"), &out).unwrap();
     let html = std::fs::read_to_string(&out).unwrap();
+    // What `report --out` looks for before it writes over a file.
+    assert!(html[..4096.min(html.len())].contains(ballast_report::TITLE_TAG));
     // 2 gradations, 4 numeric morphology columns (the text column is skipped), 3 thumbnails.
     assert_eq!(r.figures.len(), 2 + 4 + 3);
     for f in &r.figures {
@@ -120,6 +122,36 @@ fn malformed_psd_row_names_the_line_and_column() {
         e.contains("psd.csv") && e.contains("line 3") && e.contains("target_passing_pct"),
         "{e}"
     );
+}
+
+/// A cut or edited morphology.csv dropped the figures of its broken columns (10 or 13 of 14)
+/// and the report passed for whole.
+#[test]
+fn a_cut_or_edited_morphology_table_names_the_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    fixture::write_fixture(dir.path());
+    let f = dir.path().join("scenes/s002/morphology.csv");
+    let text = std::fs::read_to_string(&f).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let edited = format!(
+        "{}\n{}\n{}\n",
+        lines[0],
+        lines[1],
+        lines[2].replacen(",0.", ",abc", 1)
+    );
+    std::fs::write(&f, edited).unwrap();
+    let e = read_dataset(dir.path()).unwrap_err().to_string();
+    assert!(
+        e.contains("morphology.csv") && e.contains("line 3") && e.contains("flatness"),
+        "{e}"
+    );
+    // Cut in the middle of a row, and cut inside the header.
+    std::fs::write(&f, &text[..lines[0].len() + lines[1].len() + 8]).unwrap();
+    let e = read_dataset(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("line 3") && e.contains("fields"), "{e}");
+    std::fs::write(&f, &text[..5]).unwrap();
+    let e = read_dataset(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("particle_id"), "{e}");
 }
 
 #[test]

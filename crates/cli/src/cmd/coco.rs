@@ -126,6 +126,35 @@ fn dir_of(p: &Path) -> PathBuf {
     ballast_coco::paths::image_root(p)
 }
 
+/// Refuses an output that would overwrite an input or some other file than a JSON one (a
+/// label map, a photo): `from-via --out` on its own project, `merge --out` on one of its
+/// inputs, `from-masks --out` on a map all replaced hand-made work with no word.
+fn check_out(out: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
+    let Ok(target) = std::fs::canonicalize(out) else {
+        return Ok(()); // not there yet
+    };
+    for input in inputs {
+        if std::fs::canonicalize(input).is_ok_and(|i| i == target) {
+            anyhow::bail!(
+                "--out {}: that is the input {}; name another file (the input is left as it is)",
+                out.display(),
+                input.display()
+            );
+        }
+    }
+    let json = std::fs::read(&target).is_ok_and(|b| {
+        b.iter()
+            .find(|c| !c.is_ascii_whitespace())
+            .is_some_and(|&c| c == b'{')
+    });
+    anyhow::ensure!(
+        json,
+        "--out {}: exists and is not a JSON file; name another file (it is left as it is)",
+        out.display()
+    );
+    Ok(())
+}
+
 fn save(ds: &Dataset, out: &Path) -> anyhow::Result<()> {
     ds.save(out)
         .with_context(|| format!("writing {}", out.display()))
@@ -141,6 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             keep_polygons,
             out,
         } => {
+            check_out(&out, &[&project])?;
             let opts = ViaOptions {
                 category_attribute,
                 keep_polygons,
@@ -171,6 +201,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ignore,
             out,
         } => {
+            check_out(&out, &[])?;
             let ds = ballast_coco::labelmap::from_label_maps(
                 &dir,
                 images.as_deref(),
@@ -194,6 +225,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         Action::Merge { inputs, out } => {
+            check_out(
+                &out,
+                &inputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+            )?;
             let mut loaded = Vec::new();
             for p in &inputs {
                 loaded.push((load_checked(p).context("reading merge input")?, dir_of(p)));
@@ -221,6 +256,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed,
             out,
         } => {
+            for name in ["train", "val", "test"] {
+                check_out(&out.join(format!("{name}.json")), &[&input])?;
+            }
             let ds = load_checked(&input).context("reading split input")?;
             // The parts' names are relative to the image root their readers take, which for
             // an --out folder named `coco` is its parent (`paths::image_root`).

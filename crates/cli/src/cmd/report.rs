@@ -25,6 +25,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out.display(),
         out.join("report.html").display()
     );
+    // `--out DATASET/dataset.json` (or a scene's scene.json, a photo) replaced it with HTML and
+    // ruined the dataset: only a page of its own kind is written over.
+    let html = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("html") || e.eq_ignore_ascii_case("htm"));
+    anyhow::ensure!(
+        html,
+        "--out {}: the report is an HTML page; name a .html file",
+        out.display()
+    );
+    if out.exists() {
+        let head: Vec<u8> = std::fs::read(&out)
+            .with_context(|| format!("reading {}", out.display()))?
+            .into_iter()
+            .take(4096)
+            .collect();
+        anyhow::ensure!(
+            String::from_utf8_lossy(&head).contains(ballast_report::TITLE_TAG),
+            "--out {}: exists and is not a ballast-synth report; name another file (it is left \
+             as it is)",
+            out.display()
+        );
+    }
     if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
