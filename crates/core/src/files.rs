@@ -61,13 +61,9 @@ fn write_temp(path: &Path, bytes: &[u8]) -> std::io::Result<PathBuf> {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename, so the file is never seen
-/// half written and an interrupted write leaves the old file as it was.
-///
-/// A symbolic link is written through (its target is replaced, the link kept), as a plain
-/// write would; something that is not a regular file (a device, a pipe, a folder) is refused
-/// rather than replaced by one: a rename over `/dev/full` replaced the device.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+/// Where a replacing write of `path` lands: through a symbolic link to its target, and never
+/// onto something that is not a regular file.
+fn replace_target(path: &Path) -> std::io::Result<PathBuf> {
     let target = match std::fs::symlink_metadata(path) {
         Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(path)?,
         _ => path.to_path_buf(),
@@ -80,6 +76,35 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
             ));
         }
     }
+    Ok(target)
+}
+
+/// [`write_atomic`] for writers that want a path of their own (image and EXR encoders):
+/// `write` writes a temporary sibling, which is flushed and renamed over `path` only when it
+/// succeeded, so a full disk or a failed encoder leaves an earlier file whole.
+pub fn write_with(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let target = replace_target(path)?;
+    let tmp = temp_for(&target);
+    let done = write(&tmp)
+        .and_then(|()| std::fs::File::open(&tmp)?.sync_all())
+        .and_then(|()| std::fs::rename(&tmp, &target));
+    if done.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    done
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so the file is never seen
+/// half written and an interrupted write leaves the old file as it was.
+///
+/// A symbolic link is written through (its target is replaced, the link kept), as a plain
+/// write would; something that is not a regular file (a device, a pipe, a folder) is refused
+/// rather than replaced by one: a rename over `/dev/full` replaced the device.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let target = replace_target(path)?;
     let tmp = write_temp(&target, bytes)?;
     std::fs::rename(&tmp, &target).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
@@ -233,6 +258,27 @@ mod tests {
             std::fs::read_dir(d.path()).unwrap().count(),
             2 + usize::from(made)
         );
+    }
+
+    /// An encoder that fails half way (a full disk) leaves the earlier file whole and no
+    /// temporary behind; one that succeeds replaces it.
+    #[test]
+    fn a_failed_write_with_keeps_the_earlier_file() {
+        use std::io::Write as _;
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("rgb_sun.png");
+        std::fs::write(&p, b"earlier render").unwrap();
+        let e = write_with(&p, |tmp| {
+            std::fs::File::create(tmp)?.write_all(b"half a")?;
+            Err(std::io::Error::other("No space left on device"))
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("No space"), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"earlier render");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+        write_with(&p, |tmp| std::fs::write(tmp, b"new render")).unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"new render");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
     }
 
     #[test]

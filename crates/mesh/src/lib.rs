@@ -166,7 +166,8 @@ pub fn write(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
         })?,
         Format::Stl => stl::to_bytes(mesh),
     };
-    std::fs::write(path, bytes).map_err(io_err(path))
+    // Through a rename: a full disk leaves an earlier mesh of that name whole.
+    ballast_core::files::write_atomic(path, &bytes).map_err(io_err(path))
 }
 
 pub(crate) use vec3::{cross, dot, norm, sub};

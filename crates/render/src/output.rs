@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ballast_core::files;
 use exr::prelude::*;
 use serde::Serialize;
 
@@ -58,10 +59,11 @@ pub fn write_f32_exr(
         DETERMINISTIC,
         AnyChannels::sort(SmallVec::from_vec(vec![ch])),
     );
-    Image::from_layer(layer)
-        .write()
-        .to_file(path)
-        .map_err(|e| werr(path, e))
+    let image = Image::from_layer(layer);
+    files::write_with(path, |tmp| {
+        image.write().to_file(tmp).map_err(std::io::Error::other)
+    })
+    .map_err(|e| werr(path, e))
 }
 
 /// Writes a linear RGB f32 EXR.
@@ -82,10 +84,26 @@ pub fn write_rgb_exr(path: &Path, width: u32, height: u32, values: &[[f32; 3]]) 
             channel("B", 2),
         ])),
     );
-    Image::from_layer(layer)
-        .write()
-        .to_file(path)
-        .map_err(|e| werr(path, e))
+    let image = Image::from_layer(layer);
+    files::write_with(path, |tmp| {
+        image.write().to_file(tmp).map_err(std::io::Error::other)
+    })
+    .map_err(|e| werr(path, e))
+}
+
+/// Writes a PNG through a temporary file: a full disk leaves an earlier render's file whole
+/// (the EXRs are written the same way).
+fn write_png<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    files::write_with(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png)
+            .map_err(std::io::Error::other)
+    })
+    .map_err(|e| werr(path, e))
 }
 
 /// Lossless EXR encoding with blocks written in increasing order: exr compresses blocks in
@@ -116,7 +134,7 @@ pub fn write_camera_json(path: &Path, camera: &Camera) -> Result<()> {
         world_to_camera: camera.world_to_camera(),
     };
     let s = serde_json::to_string_pretty(&f).map_err(|e| werr(path, e))?;
-    std::fs::write(path, s).map_err(|e| werr(path, e))
+    files::write_atomic(path, s.as_bytes()).map_err(|e| werr(path, e))
 }
 
 /// Writes every image and pass of `out` into `dir` (created if needed) with file names suffixed
@@ -188,10 +206,10 @@ pub fn write_photos(
     let mut written = Vec::new();
     for ((name, film), photo) in images.iter().zip(photos) {
         let p = dir.join(format!("rgb_{name}{suffix}.png"));
-        develop(film, depth, camera, photo)
-            .map_err(|e| werr(&p, e))?
-            .save(&p)
-            .map_err(|e| werr(&p, e))?;
+        write_png(
+            &p,
+            &develop(film, depth, camera, photo).map_err(|e| werr(&p, e))?,
+        )?;
         written.push(p);
         if linear_exr {
             let p = dir.join(format!("rgb_{name}{suffix}.exr"));
@@ -226,7 +244,7 @@ pub fn write_all_photo(
         photos,
     )?;
     let p = dir.join(format!("instance{suffix}.png"));
-    inst.save(&p).map_err(|e| werr(&p, e))?;
+    write_png(&p, &inst)?;
     written.push(p);
     let ps = &out.passes;
     let p = dir.join(format!("depth{suffix}.exr"));

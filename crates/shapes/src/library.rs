@@ -242,7 +242,7 @@ pub fn save_with_sources(lib: &Library, sources: &[Source], dir: &Path) -> Resul
     };
     let path = dir.join("library.json");
     let json = serde_json::to_string_pretty(&file).map_err(|e| bad(&path, e.to_string()))?;
-    std::fs::write(&path, json + "\n").map_err(io(&path))
+    ballast_core::files::write_atomic(&path, (json + "\n").as_bytes()).map_err(io(&path))
 }
 
 /// `dir/rel` for a file a library names, refused unless `rel` is a plain relative path below
