@@ -385,6 +385,9 @@ fn step_cap_reached_is_an_error_not_a_result() {
     let mut spec = SceneSpec::new(preset("fi23").unwrap(), Layout::Paper, 3);
     spec.count = (60, 60);
     spec.config.max_steps = 20;
+    // A cap this low holds no shaking (the settings check refuses that): a short drop only.
+    spec.config.shake.count = 0;
+    spec.config.drop_time_s = 0.1;
     let err = build_scene(&LIB, &spec).unwrap_err();
     assert!(matches!(err, PileError::NotSettled { .. }), "{err}");
     assert!(err.to_string().contains("step cap of 20 steps"), "{err}");
