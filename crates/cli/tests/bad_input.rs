@@ -211,6 +211,10 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
         &["ring:4000000000"],
     );
     fails(
+        bin().args(["render", s(&scene), "--out", s(&out), "--spp", "4000000000"]),
+        &["--spp", "4000000000"],
+    );
+    fails(
         &mut render(&["--exposure-ev", "nan"]),
         &["--exposure-ev", "NaN"],
     );
@@ -428,6 +432,14 @@ fn an_output_that_would_overwrite_an_input_or_a_foreign_file_is_refused() {
         &["notes.html", "not a ballast-synth report"],
     );
     assert_eq!(before(&page), b"<html>my notes</html>");
+    fails(
+        bin().args(["report", s(&a)]),
+        &["a.json", "not a dataset folder"],
+    );
+    fails(
+        bin().args(["generate", "--out", s(&a)]),
+        &["a.json", "a file, not a folder"],
+    );
     assert_eq!(
         (before(&a), before(&map), before(&ds), before(&via)),
         (a0, map0, ds0, via0)

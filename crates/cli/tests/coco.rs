@@ -737,6 +737,27 @@ fn yolo_export_with_a_held_out_set_validates_on_it() {
     ]);
     assert!(String::from_utf8_lossy(&o.stderr)
         .contains("note: data.yaml validates on the training images"));
+    let o = run_ok(&[
+        "coco",
+        "to-yolo",
+        s(&train),
+        "--val",
+        s(&train),
+        "--out",
+        s(&dir.path().join("y4")),
+    ]);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("warning: --val is the training file itself")
+    );
+    // Moved away from its images, a set exports no image: refused (Ultralytics would train on
+    // nothing), and nothing is left to refuse the rerun.
+    let moved = dir.path().join("elsewhere/deeper/train.json");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+    std::fs::copy(&train, &moved).unwrap();
+    let y5 = dir.path().join("y5");
+    let e = run_err(&["coco", "to-yolo", s(&moved), "--out", s(&y5)]);
+    assert!(e.contains("elsewhere") && e.contains("none of the"), "{e}");
+    assert!(!y5.join("labels").exists() && !y5.join("images").exists());
     // Sets of other categories cannot share one class list.
     let other = scene_dataset(&dir.path().join("o"), "o", 2, &["ballast", "sleeper"]);
     let e = run_err(&[

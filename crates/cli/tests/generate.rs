@@ -326,6 +326,18 @@ fn two_shards_plus_finalize_equal_one_unsharded_run() {
         !o.status.success() && err.contains("config.toml") && err.contains("spp"),
         "{err}"
     );
+    // ... an option with no config named is checked against the dataset's config, so the
+    // refusal names that option's key, not the first where its config and the defaults differ...
+    let o = bin()
+        .args(["generate", "--finalize", "--spp", "9", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("render.spp") && err.contains('9'),
+        "{err}"
+    );
     // ... and with no config named, the dataset's own is taken (not the built-in defaults).
     let o = bin()
         .args(["generate", "--finalize", "--out"])

@@ -336,6 +336,21 @@ fn export_split(
             sum.images_missing.push(src.display().to_string());
         }
     }
+    // Ultralytics skips a label file without its image: with none found, the export trains on
+    // nothing, so it is an error, not a warning (images are looked for from `in_dir`).
+    if sum.images_copied == 0 {
+        if let Some(first) = sum.images_missing.first() {
+            return Err(CocoError::invalid(
+                in_dir,
+                format!(
+                    "none of the {} images of the {} set is there ({first} is not); its \
+                     file_names are read from this folder",
+                    ds.images.len(),
+                    if name.is_empty() { "exported" } else { name }
+                ),
+            ));
+        }
+    }
     Ok(sum)
 }
 

@@ -265,7 +265,31 @@ pub fn resolve_config(
             (c, base.clone())
         }
     };
+    apply_overrides(&mut c, overrides);
     let o = overrides;
+    // The config itself was checked when read, so what fails now an override set: named as
+    // the option (`spp`: the CLI's --spp, Python's spp=).
+    c.validate().map_err(|e| {
+        let by = |key: &str| match key {
+            "scenes_per_gradation" if o.scenes.is_some() => Some("scenes"),
+            "render.resolution" if o.resolution.is_some() => Some("resolution"),
+            "render.spp" if o.spp.is_some() => Some("spp"),
+            "render.noise_threshold" if o.noise_threshold.is_some() => Some("noise_threshold"),
+            _ => None,
+        };
+        match &e {
+            ConfigError::Value { key, .. } => match by(key) {
+                Some(option) => e.located(&format!("option {option}"), None),
+                None => e,
+            },
+            _ => e,
+        }
+    })?;
+    Ok((c, base))
+}
+
+/// Sets what the options (`--spp`, `--fi`, ...) override.
+fn apply_overrides(c: &mut Config, o: &Overrides) {
     if let Some(n) = o.scenes {
         c.scenes_per_gradation = n;
     }
@@ -293,25 +317,6 @@ pub fn resolve_config(
     if let Some(compact) = o.compact_meshes {
         c.outputs.meshes = if compact { "compact" } else { "world" }.into();
     }
-    // The config itself was checked when read, so what fails now an override set: named as
-    // the option (`spp`: the CLI's --spp, Python's spp=).
-    c.validate().map_err(|e| {
-        let by = |key: &str| match key {
-            "scenes_per_gradation" if o.scenes.is_some() => Some("scenes"),
-            "render.resolution" if o.resolution.is_some() => Some("resolution"),
-            "render.spp" if o.spp.is_some() => Some("spp"),
-            "render.noise_threshold" if o.noise_threshold.is_some() => Some("noise_threshold"),
-            _ => None,
-        };
-        match &e {
-            ConfigError::Value { key, .. } => match by(key) {
-                Some(option) => e.located(&format!("option {option}"), None),
-                None => e,
-            },
-            _ => e,
-        }
-    })?;
-    Ok((c, base))
 }
 
 /// A gradation that does not resolve, named where it was given: the `fi` override, or the
@@ -545,8 +550,15 @@ fn finalize_config(
         }
         Err(e) => return Err(GenerateError::Other(format!("{}: {e}", path.display()))),
     };
-    if matches!(request.config, ConfigSource::Default) && request.overrides.is_empty() {
-        return Ok(Config::parse(&old, &path.display().to_string())?);
+    if matches!(request.config, ConfigSource::Default) {
+        let mut pinned = Config::parse(&old, &path.display().to_string())?;
+        // Options with no config change the pinned config, not the defaults: a refusal then
+        // names the option's own key (`render.spp there: 64, asked: 4`), not the first key
+        // where the dataset's config and the defaults differ.
+        let before = pinned.to_toml();
+        apply_overrides(&mut pinned, &request.overrides);
+        same_config(&path, &before, &pinned)?;
+        return Ok(pinned);
     }
     same_config(&path, &old, &asked)?;
     Ok(asked)
@@ -639,6 +651,12 @@ pub fn generate(
         return Err(GenerateError::Other(
             "the output folder is an empty path; name one (--out DIR, out=...)".into(),
         ));
+    }
+    if request.out.is_file() {
+        return Err(GenerateError::Other(format!(
+            "{}: a file, not a folder; name the dataset's folder (--out DIR, out=...)",
+            request.out.display()
+        )));
     }
     let layout = DatasetLayout::new(&request.out);
     let ids = config.scene_ids();

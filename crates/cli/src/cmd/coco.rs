@@ -321,9 +321,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     );
                 }
             }
+            let same = |v: &Path| {
+                std::fs::canonicalize(v)
+                    .is_ok_and(|v| std::fs::canonicalize(&input).is_ok_and(|i| i == v))
+            };
             if held.is_none() {
                 eprintln!(
                     "note: data.yaml validates on the training images (no --val FILE of held-out ones)"
+                );
+            } else if val.as_deref().is_some_and(same) {
+                eprintln!(
+                    "warning: --val is the training file itself: data.yaml validates on the training images"
                 );
             }
         }

@@ -142,6 +142,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ballast_dataset::layout::COMPLETE_MARKER
         );
     }
+    // generate's bound: 4 billion samples a pixel rendered on and on.
+    let most = ballast_dataset::config::MAX_SPP;
+    anyhow::ensure!(
+        (1..=most).contains(&args.spp),
+        "--spp {}: must be 1..{most} samples a pixel",
+        args.spp
+    );
     if let Some(t) = args.noise_threshold {
         if !(t > 0.0 && t.is_finite()) {
             anyhow::bail!("--noise-threshold {t} must be a positive number");

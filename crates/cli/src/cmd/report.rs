@@ -17,6 +17,11 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        !args.dataset.is_file(),
+        "{}: a file, not a dataset folder (one with dataset.json, scenes/, coco/)",
+        args.dataset.display()
+    );
     let out = args.out.unwrap_or_else(|| args.dataset.join("report.html"));
     // Checked first: the figures are written before the page.
     anyhow::ensure!(
