@@ -406,24 +406,6 @@ impl PileConfig {
         if self.shake.count > 0 {
             pos("shake.period_s", self.shake.period_s)?;
         }
-        // Past this, the settle runs into its step cap, whose error could only advise raising
-        // a cap no config or flag exposes.
-        let shaking = self.drop_time_s + f64::from(self.shake.count) * self.shake.period_s;
-        let budget = 0.5 * self.max_steps as f64 * self.dt;
-        if shaking > budget {
-            let most = ((budget - self.drop_time_s) / self.shake.period_s)
-                .floor()
-                .max(0.0);
-            return Err(PileError::InvalidConfig {
-                field: "shake.count",
-                value: format!(
-                    "{} (at most {most} shakes of {} s after the {} s drop)",
-                    self.shake.count, self.shake.period_s, self.drop_time_s
-                ),
-                reason: "the drop and the shakes may take at most half of the steps a settle \
-                         may simulate, leaving the rest for the pile to come to rest",
-            });
-        }
         nonneg("drop_time_s", self.drop_time_s)?;
         pos("rest_speed", self.rest_speed)?;
         nonneg("rest_hold_s", self.rest_hold_s)?;
@@ -432,6 +414,22 @@ impl PileConfig {
                 field: "max_steps",
                 value: "0".into(),
                 reason: "must be >= 1",
+            });
+        }
+        // Past this, the settle certainly runs into its step cap (the shakes run in full, and
+        // the pile must then hold still for rest_hold_s; the drop may end early), whose error
+        // could only advise raising a cap no config exposes.
+        let budget = self.max_steps as f64 * self.dt - self.rest_hold_s;
+        if f64::from(self.shake.count) * self.shake.period_s > budget {
+            let most = (budget / self.shake.period_s).floor().max(0.0);
+            return Err(PileError::InvalidConfig {
+                field: "shake.count",
+                value: format!(
+                    "{} (at most {most} shakes of {} s)",
+                    self.shake.count, self.shake.period_s
+                ),
+                reason: "the shakes must end before the settle's step cap, with time left for \
+                         the pile to come to rest",
             });
         }
         let f = &self.fines;
