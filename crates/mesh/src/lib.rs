@@ -154,8 +154,21 @@ pub fn load_with_report(path: &Path, unit: Unit) -> Result<(TriMesh, RepairRepor
 }
 
 /// Writes `mesh` to `path` in the format of its extension (PLY and STL binary, OBJ text).
-/// Coordinates are written as stored (no unit conversion).
+/// Coordinates are written as stored (no unit conversion). Through a temporary file and a
+/// rename, flushed: a full disk leaves an earlier mesh of that name whole.
 pub fn write(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
+    ballast_core::files::write_atomic(path, &encode(path, mesh)?).map_err(io_err(path))
+}
+
+/// [`write`] without the temporary file and the flush, for a file no earlier one stands in
+/// for: thousands of particle meshes in a scene folder that its writer makes whole as one
+/// (a partial folder, flushed and renamed into place), where a flush each cost seconds.
+pub fn write_new(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
+    std::fs::write(path, encode(path, mesh)?).map_err(io_err(path))
+}
+
+/// The bytes [`write`] writes for `path`'s format.
+fn encode(path: &Path, mesh: &TriMesh) -> Result<Vec<u8>, MeshError> {
     let format = Format::of(path)?;
     let bytes = match format {
         Format::Obj => obj::to_bytes(mesh),
@@ -166,8 +179,7 @@ pub fn write(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
         })?,
         Format::Stl => stl::to_bytes(mesh),
     };
-    // Through a rename: a full disk leaves an earlier mesh of that name whole.
-    ballast_core::files::write_atomic(path, &bytes).map_err(io_err(path))
+    Ok(bytes)
 }
 
 pub(crate) use vec3::{cross, dot, norm, sub};
