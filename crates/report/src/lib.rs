@@ -161,17 +161,26 @@ fn read_json(path: &Path) -> Result<Value, ReportError> {
     serde_json::from_str(&text).map_err(|e| invalid(path, e.to_string()))
 }
 
-fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>), ReportError> {
+/// A CSV file's rows, each with its line number in the file.
+type CsvRows = Vec<(usize, Vec<String>)>;
+
+/// A CSV file's header and rows, each row with its line number in the file (blank lines are
+/// skipped, so errors must name the line from here).
+fn read_csv(path: &Path) -> Result<(Vec<String>, CsvRows), ReportError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let header: Vec<String> = lines
         .next()
         .ok_or_else(|| invalid(path, "empty file (a header line is required)"))?
+        .1
         .split(',')
         .map(|s| s.trim().to_string())
         .collect();
     let rows = lines
-        .map(|l| l.split(',').map(|s| s.trim().to_string()).collect())
+        .map(|(i, l)| (i + 1, l.split(',').map(|s| s.trim().to_string()).collect()))
         .collect();
     Ok((header, rows))
 }
@@ -336,12 +345,12 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
                 col(&["target_passing_percent", "target_passing_pct"])?,
                 col(&["realised_passing_percent", "realised_passing_pct"])?,
             );
-            for (i, r) in rows.iter().enumerate() {
+            for (line, r) in &rows {
                 let num = |c: usize| {
                     r.get(c).and_then(|s| s.parse::<f64>().ok()).ok_or_else(|| {
                         invalid(
                             &psd_path,
-                            format!("line {}: column \"{}\" is not a number", i + 2, h[c]),
+                            format!("line {line}: column \"{}\" is not a number", h[c]),
                         )
                     })
                 };
@@ -356,24 +365,31 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
             if !h.iter().any(|n| n == "particle_id") {
                 return Err(invalid(&morph_path, "header lacks column \"particle_id\""));
             }
-            if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != h.len()) {
+            if let Some((line, r)) = rows.iter().find(|(_, r)| r.len() != h.len()) {
                 return Err(invalid(
                     &morph_path,
                     format!(
-                        "line {}: {} fields, the header has {}",
-                        i + 2,
+                        "line {line}: {} fields, the header has {}",
                         r.len(),
                         h.len()
                     ),
                 ));
             }
+            let not_a_number = |line: &usize, name: &str| {
+                invalid(
+                    &morph_path,
+                    format!("line {line}: column \"{name}\" is not a number"),
+                )
+            };
             // The paper's shape statistics are of the particles over 3/8 in. (section 4.1);
             // the file also holds the paper layout's labelled small particles.
             if let Some(c) = h.iter().position(|n| n == "size_mm") {
-                rows.retain(|r| {
-                    r.get(c)
-                        .and_then(|s| s.parse::<f64>().ok())
-                        .is_none_or(|mm| mm > MORPHOLOGY_MIN_SIZE_MM)
+                if let Some((line, _)) = rows.iter().find(|(_, r)| r[c].parse::<f64>().is_err()) {
+                    return Err(not_a_number(line, "size_mm"));
+                }
+                rows.retain(|(_, r)| {
+                    r[c].parse::<f64>()
+                        .is_ok_and(|mm| mm > MORPHOLOGY_MIN_SIZE_MM)
                 });
             }
             for (c, name) in h.iter().enumerate() {
@@ -381,19 +397,16 @@ pub fn read_dataset(root: &Path) -> Result<DatasetInfo, ReportError> {
                 if name == "particle_id" || name == "shape" {
                     continue;
                 }
-                let vals: Vec<Option<f64>> = rows
-                    .iter()
-                    .map(|r| r.get(c).and_then(|s| s.parse::<f64>().ok()))
-                    .collect();
-                // A column of which no value is a number is text (a shape name): no figure.
-                if vals.iter().all(Option::is_none) {
+                let vals: Vec<Option<f64>> =
+                    rows.iter().map(|(_, r)| r[c].parse::<f64>().ok()).collect();
+                // A column none of whose values is a number is text (a note), with no figure;
+                // the generator's own columns are all numbers, so one of them never is.
+                if !MORPHOLOGY_COLUMNS.contains(&name.as_str()) && vals.iter().all(Option::is_none)
+                {
                     continue;
                 }
-                if let Some(i) = vals.iter().position(Option::is_none) {
-                    return Err(invalid(
-                        &morph_path,
-                        format!("line {}: column \"{name}\" is not a number", i + 2),
-                    ));
+                if let Some(k) = vals.iter().position(Option::is_none) {
+                    return Err(not_a_number(&rows[k].0, name));
                 }
                 morphology.insert(name.clone(), vals.into_iter().flatten().collect());
             }
@@ -517,6 +530,24 @@ fn denoised_name_of(name: &str) -> Option<String> {
     Some(format!("rgb_{base}_denoised{frame}.png"))
 }
 
+/// The columns the generator writes to `morphology.csv`, every one a number.
+const MORPHOLOGY_COLUMNS: [&str; 14] = [
+    "particle_id",
+    "shape",
+    "size_mm",
+    "mass_kg",
+    "volume_mm3",
+    "area_mm2",
+    "d_eq_mm",
+    "a_mm",
+    "b_mm",
+    "c_mm",
+    "fer",
+    "sphericity",
+    "angularity",
+    "convexity",
+];
+
 /// The page's title element: `report --out` writes only over a file that has it, so it never
 /// replaces a file that is not an earlier report.
 pub const TITLE_TAG: &str = "<title>ballast dataset report</title>";
@@ -566,7 +597,7 @@ pub fn write_report(root: &Path, out: &Path) -> Result<ReportFiles, ReportError>
     };
     let _ = write!(
         html,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>ballast dataset report</title>\n<style>\
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">{TITLE_TAG}\n<style>\
 body{{font-family:sans-serif;margin:24px;color:#222;max-width:1180px}}h1{{font-size:1.6em}}h2{{margin-top:1.6em;border-bottom:1px solid #ccc}}\
 table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:4px 10px;text-align:right}}th{{background:#eee}}\
 .grid{{display:flex;flex-wrap:wrap;gap:12px}}.grid figure{{margin:0}}.grid img{{max-width:100%}}figure.plot img{{width:560px}}\

@@ -133,8 +133,10 @@ fn a_cut_or_edited_morphology_table_names_the_line_and_column() {
     let f = dir.path().join("scenes/s002/morphology.csv");
     let text = std::fs::read_to_string(&f).unwrap();
     let lines: Vec<&str> = text.lines().collect();
+    // The line is the file's: counted past a blank line and a small particle's row (which
+    // the figures leave out).
     let edited = format!(
-        "{}\n{}\n{}\n",
+        "{}\n{}\n\n900,1,5.00,0.5,0.5,0.7,small\n{}\n",
         lines[0],
         lines[1],
         lines[2].replacen(",0.", ",abc", 1)
@@ -142,9 +144,24 @@ fn a_cut_or_edited_morphology_table_names_the_line_and_column() {
     std::fs::write(&f, edited).unwrap();
     let e = read_dataset(dir.path()).unwrap_err().to_string();
     assert!(
-        e.contains("morphology.csv") && e.contains("line 3") && e.contains("flatness"),
+        e.contains("morphology.csv") && e.contains("line 5") && e.contains("flatness"),
         "{e}"
     );
+    // A generator column is numbers even when every value of it is broken.
+    let header = lines[0]
+        .replace("flatness", "sphericity_x")
+        .replace("sphericity,", "fer,");
+    let broken: String = std::iter::once(header)
+        .chain(lines[1..].iter().map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f[5] = "nan?";
+            f.join(",")
+        }))
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&f, broken).unwrap();
+    let e = read_dataset(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("line 2") && e.contains("\"fer\""), "{e}");
     // Cut in the middle of a row, and cut inside the header.
     std::fs::write(&f, &text[..lines[0].len() + lines[1].len() + 8]).unwrap();
     let e = read_dataset(dir.path()).unwrap_err().to_string();
