@@ -103,7 +103,7 @@ fn sizes_and_counts_without_a_bound_are_refused_before_any_work() {
         ("[pile]\nfriction = nan\n", "pile.friction", "NaN"),
         ("[pile]\nrestitution = inf\n", "pile.restitution", "inf"),
         // Found only at the first scene, these left the folder pinned to them.
-        ("[pile]\nshakes = 100\n", "pile.shakes", "at most 37"),
+        ("[pile]\nshakes = 100\n", "pile.shakes", "at most 79"),
         (
             "gradations = [\"nocoarse.toml\"]\n",
             "gradations[0]",
@@ -373,8 +373,9 @@ fn a_negative_threshold_and_a_half_given_scheduler_shard_are_named() {
     assert!(!out.exists());
 }
 
-/// An output named like an input, or like any file that is not one of its own kind, is
-/// refused and left as it is: these each replaced hand-made or generated work, exit 0.
+/// An output named like an input of another kind, or like any file that is not one of its
+/// own kind, is refused and left as it is: these each replaced hand-made or generated work,
+/// exit 0.
 #[test]
 fn an_output_that_would_overwrite_an_input_or_a_foreign_file_is_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -394,12 +395,15 @@ fn an_output_that_would_overwrite_an_input_or_a_foreign_file_is_refused() {
     std::fs::write(&via, "{\"_via_img_metadata\": {}}").unwrap();
     let before = |p: &Path| std::fs::read(p).unwrap();
     let (a, map, ds) = (d.join("a.json"), maps.join("a.png"), d.join("dataset.json"));
+    // Merge reads every input before it writes, whole: into one of them is no loss.
+    ok(&bin()
+        .args(["coco", "merge", s(&a), s(&a), "--out", s(&a)])
+        .output()
+        .unwrap());
+    let merged: serde_json::Value = serde_json::from_slice(&before(&a)).unwrap();
+    assert_eq!(merged["images"].as_array().unwrap().len(), 2);
     let (a0, map0, ds0, via0) = (before(&a), before(&map), before(&ds), before(&via));
 
-    fails(
-        bin().args(["coco", "merge", s(&a), s(&a), "--out", s(&a)]),
-        &["--out", "a.json", "is the input"],
-    );
     fails(
         bin().args([
             "coco",
@@ -414,7 +418,7 @@ fn an_output_that_would_overwrite_an_input_or_a_foreign_file_is_refused() {
     );
     fails(
         bin().args(["coco", "from-masks", s(&maps), "--out", s(&map)]),
-        &["--out", "a.png", "not a JSON file"],
+        &["--out", "a.png", "not a COCO file"],
     );
     std::fs::copy(&a, d.join("train.json")).unwrap();
     fails(

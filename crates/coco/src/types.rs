@@ -278,8 +278,13 @@ pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), CocoError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| CocoError::io(dir, e))?;
     }
-    let bytes = serde_json::to_vec(v).map_err(|e| CocoError::json(path, e))?;
-    ballast_core::files::write_atomic(path, &bytes).map_err(|e| CocoError::io(path, e))
+    // Streamed: a large COCO file is not held twice in memory.
+    ballast_core::files::write_with(path, |tmp| {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(tmp)?);
+        serde_json::to_writer(&mut w, v)?;
+        std::io::Write::flush(&mut w)
+    })
+    .map_err(|e| CocoError::io(path, e))
 }
 
 #[cfg(test)]

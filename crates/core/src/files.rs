@@ -65,7 +65,18 @@ fn write_temp(path: &Path, bytes: &[u8]) -> std::io::Result<PathBuf> {
 /// onto something that is not a regular file.
 fn replace_target(path: &Path) -> std::io::Result<PathBuf> {
     let target = match std::fs::symlink_metadata(path) {
-        Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(path)?,
+        Ok(m) if m.file_type().is_symlink() => match std::fs::canonicalize(path) {
+            Ok(t) => t,
+            // A link to a file not made yet: the write makes it, as a plain write would.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                let t = std::fs::read_link(path)?;
+                match path.parent() {
+                    Some(dir) if t.is_relative() => dir.join(t),
+                    _ => t,
+                }
+            }
+            Err(e) => return Err(e),
+        },
         _ => path.to_path_buf(),
     };
     if let Ok(m) = std::fs::metadata(&target) {
@@ -113,7 +124,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// Encodes `img` as PNG and writes it with [`write_atomic`]: a figure is never left half
 /// written, and an interrupted rewrite keeps the old one.
-pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), image::ImageError> {
+pub fn write_png<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<(), image::ImageError>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
@@ -240,6 +256,10 @@ mod tests {
             .file_type()
             .is_symlink());
         assert_eq!(std::fs::read(&real).unwrap(), b"new");
+        // A link whose file is not there yet makes it.
+        std::fs::remove_file(&real).unwrap();
+        write_atomic(&link, b"made").unwrap();
+        assert_eq!(std::fs::read(&real).unwrap(), b"made");
         let fifo = d.path().join("pipe");
         let made = std::process::Command::new("mkfifo")
             .arg(&fifo)

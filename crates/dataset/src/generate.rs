@@ -531,9 +531,9 @@ fn same_config(path: &Path, old: &str, c: &Config) -> Result<(), GenerateError> 
 }
 
 /// The config a finalize-only run works with: the one the dataset was made with. A request
-/// that names no config and no overrides takes the pinned `config.toml` as it is; one that
-/// does must name that same config, else the manifest would record settings its images were
-/// not made with.
+/// that names no config takes the pinned `config.toml`, and any options it gives must leave
+/// it as it is; one that names a config must name that same config. Else the manifest would
+/// record settings its images were not made with.
 fn finalize_config(
     layout: &DatasetLayout,
     request: &GenerateRequest,

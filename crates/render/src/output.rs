@@ -91,19 +91,15 @@ pub fn write_rgb_exr(path: &Path, width: u32, height: u32, values: &[[f32; 3]]) 
     .map_err(|e| werr(path, e))
 }
 
-/// Writes a PNG through a temporary file: a full disk leaves an earlier render's file whole
-/// (the EXRs are written the same way).
+/// Writes a PNG through a temporary file (`files::write_png`): a full disk leaves an earlier
+/// render's file whole (the EXRs are written the same way).
 fn write_png<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<()>
 where
     P: image::PixelWithColorType,
     [P::Subpixel]: image::EncodableLayout,
     C: std::ops::Deref<Target = [P::Subpixel]>,
 {
-    files::write_with(path, |tmp| {
-        img.save_with_format(tmp, image::ImageFormat::Png)
-            .map_err(std::io::Error::other)
-    })
-    .map_err(|e| werr(path, e))
+    files::write_png(path, img).map_err(|e| werr(path, e))
 }
 
 /// Lossless EXR encoding with blocks written in increasing order: exr compresses blocks in

@@ -118,12 +118,16 @@ pub struct HeightField {
 impl HeightField {
     /// Height of the rendered surface at world (x, y), metres: the triangle of its cell that
     /// holds the point (cells split along the (i, j)-(i+1, j+1) diagonal, as the renderer
-    /// triangulates them). `None` outside the grid.
+    /// triangulates them). `None` outside the grid, and for a grid that is not one (fewer than
+    /// two samples a side, or not `nx * ny` heights: a scene file not yet validated).
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
         let cell = f64::from(self.cell);
         let u = (x - f64::from(self.origin[0])) / cell;
         let v = (y - f64::from(self.origin[1])) / cell;
         let (nx, ny) = (self.nx as usize, self.ny as usize);
+        if nx < 2 || ny < 2 || self.heights.len() != nx * ny {
+            return None;
+        }
         if !(u >= 0.0 && v >= 0.0 && u <= (nx - 1) as f64 && v <= (ny - 1) as f64) {
             return None;
         }

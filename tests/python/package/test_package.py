@@ -274,10 +274,7 @@ def test_torchvision_v2_transforms_move_the_labels_with_the_image_and_crowds_sta
         f.unlink()
 
 
-
-def test_a_category_id_of_zero_is_refused_and_coco_merge_renumbers_it(
-    datasets: Dict[str, Path], cli: Path, tmp_path: Path
-) -> None:
+def test_a_category_id_of_zero_is_refused_and_coco_merge_renumbers_it(datasets: Dict[str, Path], cli: Path) -> None:
     """Labels are category ids, and torchvision's detection models read label 0 as
     background: a foreign file numbering its categories from 0 would train its first class as
     no object. It is refused, naming the remedy, which then loads with labels from 1."""
@@ -307,6 +304,7 @@ def test_a_category_id_of_zero_is_refused_and_coco_merge_renumbers_it(
     finally:
         f.unlink()
         fixed.unlink(missing_ok=True)
+
 
 def test_denoised_copies_load_from_scene_and_torch_with_the_raw_labels(
     datasets: Dict[str, Path], work: Path

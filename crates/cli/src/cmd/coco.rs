@@ -126,30 +126,36 @@ fn dir_of(p: &Path) -> PathBuf {
     ballast_coco::paths::image_root(p)
 }
 
-/// Refuses an output that would overwrite an input or some other file than a JSON one (a
-/// label map, a photo): `from-via --out` on its own project, `merge --out` on one of its
-/// inputs, `from-masks --out` on a map all replaced hand-made work with no word.
+/// Whether `a` and `b` name one existing file.
+fn same_file(a: &Path, b: &Path) -> bool {
+    std::fs::canonicalize(a).is_ok_and(|a| std::fs::canonicalize(b).is_ok_and(|b| a == b))
+}
+
+/// Refuses an output that would overwrite an input of another kind, or a file that is not a
+/// COCO one (a label map, a photo): `from-via --out` on its own project, `split --out` over
+/// its input, `from-masks --out` on a map all replaced hand-made work with no word. (Merge
+/// may write over one of its inputs: it reads them all first and writes whole.)
 fn check_out(out: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
-    let Ok(target) = std::fs::canonicalize(out) else {
-        return Ok(()); // not there yet
-    };
-    for input in inputs {
-        if std::fs::canonicalize(input).is_ok_and(|i| i == target) {
-            anyhow::bail!(
-                "--out {}: that is the input {}; name another file (the input is left as it is)",
-                out.display(),
-                input.display()
-            );
-        }
+    if !out.exists() {
+        return Ok(());
     }
-    let json = std::fs::read(&target).is_ok_and(|b| {
-        b.iter()
-            .find(|c| !c.is_ascii_whitespace())
-            .is_some_and(|&c| c == b'{')
-    });
+    if let Some(input) = inputs.iter().find(|i| same_file(out, i)) {
+        anyhow::bail!(
+            "--out {}: that is the input {}; name another file (the input is left as it is)",
+            out.display(),
+            input.display()
+        );
+    }
+    // The first non-blank byte is enough: a COCO file is a JSON object.
+    let mut head = Vec::new();
+    std::fs::File::open(out)
+        .and_then(|f| std::io::Read::read_to_end(&mut std::io::Read::take(f, 4096), &mut head))
+        .with_context(|| format!("reading {}", out.display()))?;
+    let first = head.iter().find(|c| !c.is_ascii_whitespace());
     anyhow::ensure!(
-        json,
-        "--out {}: exists and is not a JSON file; name another file (it is left as it is)",
+        first.is_none_or(|&c| c == b'{'),
+        "--out {}: exists and is not a COCO file (a JSON object); name another file (it is left \
+         as it is)",
         out.display()
     );
     Ok(())
@@ -225,10 +231,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         Action::Merge { inputs, out } => {
-            check_out(
-                &out,
-                &inputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
-            )?;
+            check_out(&out, &[])?;
             let mut loaded = Vec::new();
             for p in &inputs {
                 loaded.push((load_checked(p).context("reading merge input")?, dir_of(p)));
@@ -321,15 +324,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     );
                 }
             }
-            let same = |v: &Path| {
-                std::fs::canonicalize(v)
-                    .is_ok_and(|v| std::fs::canonicalize(&input).is_ok_and(|i| i == v))
-            };
             if held.is_none() {
                 eprintln!(
                     "note: data.yaml validates on the training images (no --val FILE of held-out ones)"
                 );
-            } else if val.as_deref().is_some_and(same) {
+            } else if val.as_deref().is_some_and(|v| same_file(v, &input)) {
                 eprintln!(
                     "warning: --val is the training file itself: data.yaml validates on the training images"
                 );

@@ -42,11 +42,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out.display()
     );
     if out.exists() {
-        let head: Vec<u8> = std::fs::read(&out)
-            .with_context(|| format!("reading {}", out.display()))?
-            .into_iter()
-            .take(4096)
-            .collect();
+        let mut head = Vec::new();
+        std::fs::File::open(&out)
+            .and_then(|f| std::io::Read::read_to_end(&mut std::io::Read::take(f, 4096), &mut head))
+            .with_context(|| format!("reading {}", out.display()))?;
         anyhow::ensure!(
             String::from_utf8_lossy(&head).contains(ballast_report::TITLE_TAG),
             "--out {}: exists and is not a ballast-synth report; name another file (it is left \
