@@ -420,7 +420,7 @@ impl PileConfig {
         // the pile must then hold still for rest_hold_s; the drop may end early), whose error
         // could only advise raising a cap no config exposes.
         let budget = self.max_steps as f64 * self.dt - self.rest_hold_s;
-        if f64::from(self.shake.count) * self.shake.period_s > budget {
+        if self.shake.count > 0 && f64::from(self.shake.count) * self.shake.period_s > budget {
             let most = (budget / self.shake.period_s).floor().max(0.0);
             return Err(PileError::InvalidConfig {
                 field: "shake.count",

@@ -270,22 +270,11 @@ mod tests {
     /// hits: a vertical ray at any (x, y) meets it there.
     #[test]
     fn height_at_is_where_a_vertical_ray_hits_the_field() {
-        let (nx, ny) = (13u32, 9u32);
-        let heights: Vec<f32> = (0..nx * ny)
-            .map(|k| 0.01 * (((k % nx) as f32 * 1.3).sin() * ((k / nx) as f32 * 0.9).cos()) + 0.02)
-            .collect();
-        let hf = HeightField {
-            origin: [-0.06, -0.04],
-            cell: 0.01,
-            nx,
-            ny,
-            heights,
-            material: 0,
-        };
+        let hf = wavy_field();
         let acc = HeightFieldAccel::new(&hf);
         let mut rng = ballast_core::Rng::from_seed(11);
         for _ in 0..20_000 {
-            let (x, y) = (rng.range(-0.0599, 0.0599), rng.range(-0.0399, 0.0399));
+            let (x, y) = (rng.range(-0.1099, 0.1099), rng.range(-0.0799, 0.0799));
             let (t, _) = acc
                 .intersect(
                     Vec3A::new(x as f32, y as f32, 1.0),
@@ -300,25 +289,31 @@ mod tests {
                 1.0 - t
             );
         }
-        for (x, y) in [(-0.0601, 0.0), (0.0, 0.0401), (0.07, -0.05)] {
+        for (x, y) in [(-0.1101, 0.0), (0.0, 0.0801), (0.12, -0.09)] {
             assert_eq!(hf.height_at(x, y), None);
         }
     }
 
-    #[test]
-    fn dda_hits_equal_the_triangulated_grid_hits() {
+    /// A 23 x 17 grid of 1 cm cells over [-0.11, 0.11] x [-0.08, 0.08] with 2 cm of relief.
+    fn wavy_field() -> HeightField {
         let (nx, ny) = (23u32, 17u32);
         let heights: Vec<f32> = (0..nx * ny)
             .map(|k| 0.01 * (((k % nx) as f32 * 0.7).sin() + ((k / nx) as f32 * 0.45).cos()) + 0.02)
             .collect();
-        let hf = HeightField {
+        HeightField {
             origin: [-0.11, -0.08],
             cell: 0.01,
             nx,
             ny,
             heights,
             material: 0,
-        };
+        }
+    }
+
+    #[test]
+    fn dda_hits_equal_the_triangulated_grid_hits() {
+        let hf = wavy_field();
+        let (nx, ny) = (hf.nx, hf.ny);
         let acc = HeightFieldAccel::new(&hf);
         let tris: Vec<[Vec3A; 3]> = (0..2 * (nx - 1) * (ny - 1))
             .map(|id| acc.triangle(id))
