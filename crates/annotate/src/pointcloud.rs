@@ -6,7 +6,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use ballast_mesh::vec3::sub;
+use ballast_mesh::vec3::{dot, norm, sub};
 use ballast_render::camera::{Camera, Projection};
 
 use crate::{check_len, write_err, AnnotateError};
@@ -84,14 +84,14 @@ pub fn view_points(view: &ViewPasses<'_>) -> Result<Vec<Point>, AnnotateError> {
                 }
             };
             let m = view.normals[i].map(f64::from);
-            let len = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+            let len = norm(m);
             let mut n = if len > 0.0 && len.is_finite() {
                 m.map(|c| c / len)
             } else {
-                let l = (to_cam[0].powi(2) + to_cam[1].powi(2) + to_cam[2].powi(2)).sqrt();
+                let l = norm(to_cam);
                 to_cam.map(|c| c / l)
             };
-            if n[0] * to_cam[0] + n[1] * to_cam[1] + n[2] * to_cam[2] < 0.0 {
+            if dot(n, to_cam) < 0.0 {
                 n = n.map(|c| -c);
             }
             out.push(Point {

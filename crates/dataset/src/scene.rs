@@ -15,7 +15,7 @@ use ballast_annotate::silhouette::silhouette;
 use ballast_annotate::{exr_io, heightmap, overlay};
 use ballast_coco::{Annotation, Image, Segmentation};
 use ballast_grading::{Gradation, SIEVES};
-use ballast_mesh::TriMesh;
+use ballast_mesh::{vec3, TriMesh};
 use ballast_pile::{build_scene, Particle, PileError, SceneSpec};
 use ballast_render::camera::{Camera, ViewRole};
 use ballast_render::light::LightSetup;
@@ -960,14 +960,8 @@ fn boxes_3d(particles: &[&Particle], lib: &Library) -> Result<Value, String> {
         // left-handed, which rotation libraries (scipy's from_matrix, quaternion and yaw
         // conversions) refuse. The box is symmetric: turning the third axis round changes
         // nothing else.
-        let [a0, a1, a2] = [axes[0], axes[1], axes[2]];
-        let c = [
-            a0[1] * a1[2] - a0[2] * a1[1],
-            a0[2] * a1[0] - a0[0] * a1[2],
-            a0[0] * a1[1] - a0[1] * a1[0],
-        ];
-        if c[0] * a2[0] + c[1] * a2[1] + c[2] * a2[2] < 0.0 {
-            axes[2] = a2.map(|v| -v);
+        if vec3::dot(vec3::cross(axes[0], axes[1]), axes[2]) < 0.0 {
+            axes[2] = axes[2].map(|v| -v);
         }
         let size: Vec<f64> = (0..3).map(|k| (hi[k] - lo[k]) * p.scale).collect();
         boxes.push(json!({"particle_id": p.id, "center": centre, "axes": axes, "size": size}));
@@ -995,9 +989,8 @@ fn write_psd_csv(path: &Path, target: &Gradation, realised: &Gradation) -> Resul
 fn write_morphology_csv(path: &Path, particles: &[&Particle], lib: &Library) -> Result<(), String> {
     let f = std::fs::File::create(path).map_err(|e| werr(path, e))?;
     let mut w = std::io::BufWriter::new(f);
-    let mut rows = String::from(
-        "particle_id,shape,size_mm,mass_kg,volume_mm3,area_mm2,d_eq_mm,a_mm,b_mm,c_mm,fer,sphericity,angularity,convexity\n",
-    );
+    // The report reads these columns as numbers, so one list names them for both.
+    let mut rows = ballast_report::MORPHOLOGY_COLUMNS.join(",") + "\n";
     for p in particles {
         let m = lib.shapes[p.shape as usize].morphology.scaled(p.scale);
         rows.push_str(&format!(
