@@ -343,19 +343,16 @@ fn gradations_at(request: &GenerateRequest) -> Option<String> {
     if request.overrides.fi.is_some() {
         return None;
     }
-    Some(match &request.config {
-        ConfigSource::Default => "config".to_string(),
-        ConfigSource::Value { name, .. } => name.clone(),
-        ConfigSource::File(p) => {
-            let file = p.display().to_string();
-            let line = std::fs::read_to_string(p)
-                .ok()
-                .and_then(|t| crate::config::line_of(&t, "gradations"));
-            match line {
-                Some(n) => format!("{file}: line {n}"),
-                None => file,
-            }
-        }
+    let file = config_name(request);
+    let line = match &request.config {
+        ConfigSource::File(p) => std::fs::read_to_string(p)
+            .ok()
+            .and_then(|t| crate::config::line_of(&t, "gradations")),
+        _ => None,
+    };
+    Some(match line {
+        Some(n) => format!("{file}: line {n}"),
+        None => file,
     })
 }
 

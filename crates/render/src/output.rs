@@ -53,17 +53,7 @@ pub fn write_f32_exr(
     values: &[f32],
 ) -> Result<()> {
     let ch = AnyChannel::new(channel, FlatSamples::F32(values.to_vec()));
-    let layer = Layer::new(
-        (width as usize, height as usize),
-        LayerAttributes::named(channel),
-        DETERMINISTIC,
-        AnyChannels::sort(SmallVec::from_vec(vec![ch])),
-    );
-    let image = Image::from_layer(layer);
-    files::write_with(path, |tmp| {
-        image.write().to_file(tmp).map_err(std::io::Error::other)
-    })
-    .map_err(|e| werr(path, e))
+    write_exr(path, width, height, channel, vec![ch])
 }
 
 /// Writes a linear RGB f32 EXR.
@@ -74,15 +64,24 @@ pub fn write_rgb_exr(path: &Path, width: u32, height: u32, values: &[[f32; 3]]) 
             FlatSamples::F32(values.iter().map(|v| v[k]).collect()),
         )
     };
+    let channels = vec![channel("R", 0), channel("G", 1), channel("B", 2)];
+    write_exr(path, width, height, "rgb", channels)
+}
+
+/// Writes one layer of f32 channels, through a temporary file: a full disk leaves an earlier
+/// render's file whole.
+fn write_exr(
+    path: &Path,
+    width: u32,
+    height: u32,
+    layer: &str,
+    channels: Vec<AnyChannel<FlatSamples>>,
+) -> Result<()> {
     let layer = Layer::new(
         (width as usize, height as usize),
-        LayerAttributes::named("rgb"),
+        LayerAttributes::named(layer),
         DETERMINISTIC,
-        AnyChannels::sort(SmallVec::from_vec(vec![
-            channel("R", 0),
-            channel("G", 1),
-            channel("B", 2),
-        ])),
+        AnyChannels::sort(SmallVec::from_vec(channels)),
     );
     let image = Image::from_layer(layer);
     files::write_with(path, |tmp| {

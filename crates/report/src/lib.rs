@@ -530,8 +530,9 @@ fn denoised_name_of(name: &str) -> Option<String> {
     Some(format!("rgb_{base}_denoised{frame}.png"))
 }
 
-/// The columns the generator writes to `morphology.csv`, every one a number.
-const MORPHOLOGY_COLUMNS: [&str; 14] = [
+/// The columns the generator writes to `morphology.csv`, in its order, every one a number (the
+/// writer takes its header from here).
+pub const MORPHOLOGY_COLUMNS: [&str; 14] = [
     "particle_id",
     "shape",
     "size_mm",

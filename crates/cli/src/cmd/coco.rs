@@ -147,10 +147,7 @@ fn check_out(out: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
         );
     }
     // The first non-blank byte is enough: a COCO file is a JSON object.
-    let mut head = Vec::new();
-    std::fs::File::open(out)
-        .and_then(|f| std::io::Read::read_to_end(&mut std::io::Read::take(f, 4096), &mut head))
-        .with_context(|| format!("reading {}", out.display()))?;
+    let head = super::file_head(out)?;
     let first = head.iter().find(|c| !c.is_ascii_whitespace());
     anyhow::ensure!(
         first.is_none_or(|&c| c == b'{'),

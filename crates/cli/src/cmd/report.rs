@@ -42,12 +42,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out.display()
     );
     if out.exists() {
-        let mut head = Vec::new();
-        std::fs::File::open(&out)
-            .and_then(|f| std::io::Read::read_to_end(&mut std::io::Read::take(f, 4096), &mut head))
-            .with_context(|| format!("reading {}", out.display()))?;
         anyhow::ensure!(
-            String::from_utf8_lossy(&head).contains(ballast_report::TITLE_TAG),
+            String::from_utf8_lossy(&super::file_head(&out)?).contains(ballast_report::TITLE_TAG),
             "--out {}: exists and is not a ballast-synth report; name another file (it is left \
              as it is)",
             out.display()
