@@ -115,6 +115,25 @@ fn pile_writes_scene_meshes_grains_and_glb_identically_on_one_and_two_threads() 
         ballast_mesh::read(&a.join("meshes/particle_00001.ply"), ballast_core::Unit::M).unwrap();
     assert!(!m.triangles.is_empty());
     assert_eq!(std::fs::read_dir(a.join("meshes")).unwrap().count(), 400);
+    // The meshes say they are in metres, so `morph` measures them without `--unit` and
+    // finds the particle's own size (its scale is its d_eq); `--unit mm` reports in mm.
+    let p1 = doc.particles.iter().find(|p| p.id == 1).unwrap();
+    for (flag, unit, per_m) in [(None, "m", 1.0), (Some("mm"), "mm", 1e3)] {
+        let o = bin()
+            .args(["morph", "--json"])
+            .args(flag.map(|u| ["--unit", u]).into_iter().flatten())
+            .arg(a.join("meshes/particle_00001.ply"))
+            .output()
+            .unwrap();
+        assert!(o.status.success() && o.stderr.is_empty(), "{o:?}");
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v[0]["unit"], unit);
+        let d_eq = v[0]["morphology"]["d_eq"].as_f64().unwrap();
+        assert!(
+            (d_eq / (p1.scale * per_m) - 1.0).abs() < 1e-6,
+            "{d_eq} {unit}"
+        );
+    }
     let glb = std::fs::read(a.join("scene.glb")).unwrap();
     assert_eq!(&glb[0..4], b"glTF");
     check_glb_with_python(&a.join("scene.glb"), 400);

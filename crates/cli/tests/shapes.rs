@@ -122,6 +122,29 @@ fn shapes_import_normalises_scans_into_a_library() {
         st.status.success() && err.contains("Ballast_41.obj") && err.contains("--unit"),
         "{err}"
     );
+    // A file that declares its unit is read in it, whatever `--unit` says for the others.
+    let mut cm =
+        ballast_mesh::read(&scans().join("Ballast_41.obj"), ballast_core::Unit::M).unwrap();
+    cm.scale(0.1);
+    let declared = dir.path().join("rock_cm.ply");
+    ballast_mesh::write(&declared, &cm, Some(ballast_core::Unit::Cm)).unwrap();
+    let st = bin()
+        .args(["shapes", "import", "--unit", "mm", "--out"])
+        .arg(dir.path().join("declared"))
+        .arg(&declared)
+        .output()
+        .unwrap();
+    assert!(st.status.success() && st.stderr.is_empty(), "{st:?}");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("declared/library.json")).unwrap(),
+    )
+    .unwrap();
+    let s = &json["shapes"][0]["source"];
+    assert_eq!(s["unit"], "cm");
+    assert!(
+        (s["d_eq_m"].as_f64().unwrap() - 0.041835).abs() < 5e-5,
+        "{s}"
+    );
 }
 
 #[test]

@@ -44,7 +44,7 @@ pub fn write_folder(
         fs::create_dir_all(&dir).map_err(|e| creating(&dir, e))?;
         for p in &scene.pile.particles {
             let path = dir.join(format!("particle_{:05}.ply", p.id));
-            ballast_mesh::write_new(&path, &p.world_mesh(lib))
+            ballast_mesh::write_new(&path, &p.world_mesh(lib), Some(ballast_core::Unit::M))
                 .map_err(|e| format!("writing {}: {e}", path.display()))?;
         }
     }

@@ -826,7 +826,8 @@ fn export(
     if config.outputs.meshes == "world" {
         for p in &labelled {
             let path = mdir.join(format!("particle_{:05}.ply", p.id));
-            ballast_mesh::write_new(&path, &p.world_mesh(lib)).map_err(|e| e.to_string())?;
+            ballast_mesh::write_new(&path, &p.world_mesh(lib), Some(ballast_core::Unit::M))
+                .map_err(|e| e.to_string())?;
         }
     } else {
         // Compact: each library shape a particle uses, once, in its d_eq = 1 frame; a
@@ -835,7 +836,7 @@ fn export(
         let used: std::collections::BTreeSet<u32> = labelled.iter().map(|p| p.shape).collect();
         for s in used {
             let path = mdir.join(format!("shape_{s:05}.ply"));
-            ballast_mesh::write_new(&path, &lib.shapes[s as usize].mesh)
+            ballast_mesh::write_new(&path, &lib.shapes[s as usize].mesh, None)
                 .map_err(|e| e.to_string())?;
         }
     }

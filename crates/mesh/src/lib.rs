@@ -154,25 +154,27 @@ pub fn load_with_report(path: &Path, unit: Unit) -> Result<(TriMesh, RepairRepor
 }
 
 /// Writes `mesh` to `path` in the format of its extension (PLY and STL binary, OBJ text).
-/// Coordinates are written as stored (no unit conversion). Through a temporary file and a
-/// rename, flushed: a full disk leaves an earlier mesh of that name whole.
-pub fn write(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
-    ballast_core::files::write_atomic(path, &encode(path, mesh)?).map_err(io_err(path))
+/// Coordinates are written as stored (no unit conversion); `unit`, where given, is what they
+/// are in, recorded in the header where the format has one (PLY and OBJ; see
+/// [`declared_unit`]). Library shapes, scaled to d_eq = 1, have none. Through a temporary file
+/// and a rename, flushed: a full disk leaves an earlier mesh of that name whole.
+pub fn write(path: &Path, mesh: &TriMesh, unit: Option<Unit>) -> Result<(), MeshError> {
+    ballast_core::files::write_atomic(path, &encode(path, mesh, unit)?).map_err(io_err(path))
 }
 
 /// [`write`] without the temporary file and the flush, for a file no earlier one stands in
 /// for: thousands of particle meshes in a scene folder that its writer makes whole as one
 /// (a partial folder, flushed and renamed into place), where a flush each cost seconds.
-pub fn write_new(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
-    std::fs::write(path, encode(path, mesh)?).map_err(io_err(path))
+pub fn write_new(path: &Path, mesh: &TriMesh, unit: Option<Unit>) -> Result<(), MeshError> {
+    std::fs::write(path, encode(path, mesh, unit)?).map_err(io_err(path))
 }
 
 /// The bytes [`write`] writes for `path`'s format.
-fn encode(path: &Path, mesh: &TriMesh) -> Result<Vec<u8>, MeshError> {
+fn encode(path: &Path, mesh: &TriMesh, unit: Option<Unit>) -> Result<Vec<u8>, MeshError> {
     let format = Format::of(path)?;
     let bytes = match format {
-        Format::Obj => obj::to_bytes(mesh),
-        Format::Ply => ply::to_bytes(mesh).map_err(|msg| MeshError::Parse {
+        Format::Obj => obj::to_bytes(mesh, unit),
+        Format::Ply => ply::to_bytes(mesh, unit).map_err(|msg| MeshError::Parse {
             path: path.display().to_string(),
             format: "PLY",
             msg,
@@ -180,6 +182,76 @@ fn encode(path: &Path, mesh: &TriMesh) -> Result<Vec<u8>, MeshError> {
         Format::Stl => stl::to_bytes(mesh),
     };
     Ok(bytes)
+}
+
+/// The first word of a unit declaration: PLY `comment unit m`, OBJ `# unit m`.
+pub(crate) const UNIT_WORD: &str = "unit";
+
+/// How many bytes of a file's head [`declared_unit`] reads: a PLY header or an OBJ file's
+/// leading comments are far shorter.
+const HEAD_BYTES: u64 = 64 * 1024;
+
+/// The unit `path` says its coordinates are in, if it says: a PLY header's `comment unit m`,
+/// or an OBJ comment line `# unit m` among those before its first statement, as [`write`]
+/// records them (`units` and a colon are accepted too, and the unit spelled out: `mm`,
+/// `millimetres`, `cm`, `m`, `meters`, `in`, `inches`). `Ok(None)` where none is declared,
+/// always for STL, which has no such place. A declared unit this does not know is an error
+/// naming it, so a file is never read at a scale its header contradicts.
+///
+/// Readers take the unit as an argument ([`read`]); the commands that read a user's meshes
+/// (`morph`, `shapes import`) ask this first and fall back to their `--unit`.
+pub fn declared_unit(path: &Path) -> Result<Option<Unit>, MeshError> {
+    use std::io::Read as _;
+    let format = Format::of(path)?;
+    if format == Format::Stl {
+        return Ok(None);
+    }
+    let mut head = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(HEAD_BYTES).read_to_end(&mut head))
+        .map_err(io_err(path))?;
+    let text = String::from_utf8_lossy(&head);
+    let mut lines = text.lines().map(str::trim);
+    let comments: Vec<&str> = match format {
+        Format::Ply => lines
+            .by_ref()
+            .take_while(|l| *l != "end_header")
+            .filter_map(|l| l.strip_prefix("comment"))
+            .collect(),
+        _ => lines
+            .take_while(|l| l.is_empty() || l.starts_with('#'))
+            .filter_map(|l| l.strip_prefix('#'))
+            .collect(),
+    };
+    for c in comments {
+        let words: Vec<&str> = c.split_whitespace().collect();
+        let [key, value] = words.as_slice() else {
+            continue;
+        };
+        let key = key.trim_end_matches(':').to_ascii_lowercase();
+        if key != UNIT_WORD && key != "units" {
+            continue;
+        }
+        return unit_named(value).map(Some).ok_or_else(|| MeshError::Parse {
+            path: path.display().to_string(),
+            format: if format == Format::Ply { "PLY" } else { "OBJ" },
+            msg: format!("the header declares the unit '{value}', which is none of mm, cm, m, in"),
+        });
+    }
+    Ok(None)
+}
+
+/// A unit by its symbol or its name, singular or plural, British or American spelling.
+fn unit_named(word: &str) -> Option<Unit> {
+    let w = word.to_ascii_lowercase();
+    let w = w.trim_end_matches('.');
+    Some(match w {
+        "mm" | "millimetre" | "millimetres" | "millimeter" | "millimeters" => Unit::Mm,
+        "cm" | "centimetre" | "centimetres" | "centimeter" | "centimeters" => Unit::Cm,
+        "m" | "metre" | "metres" | "meter" | "meters" => Unit::M,
+        "in" | "inch" | "inches" => Unit::In,
+        _ => return None,
+    })
 }
 
 pub(crate) use vec3::{cross, dot, norm, sub};

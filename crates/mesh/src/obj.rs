@@ -5,6 +5,8 @@
 
 use std::fmt::Write as _;
 
+use ballast_core::Unit;
+
 use crate::TriMesh;
 
 /// Parses OBJ text. Every object/group in the file goes into one mesh; materials and texture
@@ -56,11 +58,15 @@ pub fn parse(bytes: &[u8]) -> Result<TriMesh, String> {
     Ok(mesh)
 }
 
-/// OBJ text of `mesh`. Coordinates are printed with Rust's shortest round-trip formatting, so
-/// reading the file back gives bit-identical positions.
-pub fn to_bytes(mesh: &TriMesh) -> Vec<u8> {
+/// OBJ text of `mesh`, with a `# unit m` comment line where `unit` is given. Coordinates are
+/// printed with Rust's shortest round-trip formatting, so reading the file back gives
+/// bit-identical positions.
+pub fn to_bytes(mesh: &TriMesh, unit: Option<Unit>) -> Vec<u8> {
     let mut s = String::with_capacity(mesh.vertices.len() * 40 + mesh.triangles.len() * 24);
     s.push_str("# ballast-synth\n");
+    if let Some(u) = unit {
+        let _ = writeln!(s, "# {} {u}", crate::UNIT_WORD);
+    }
     for p in &mesh.vertices {
         let _ = writeln!(s, "v {} {} {}", p[0], p[1], p[2]);
     }

@@ -9,6 +9,8 @@ use ply_rs_bw::ply::{
     ScalarType,
 };
 
+use ballast_core::Unit;
+
 use crate::TriMesh;
 
 fn scalar(p: &Property) -> Option<f64> {
@@ -144,10 +146,15 @@ fn check_counts(bytes: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
-fn build(mesh: &TriMesh, encoding: Encoding) -> Ply<DefaultElement> {
+fn build(mesh: &TriMesh, encoding: Encoding, unit: Option<Unit>) -> Ply<DefaultElement> {
     let mut ply = Ply::<DefaultElement>::new();
     ply.header.encoding = encoding;
     ply.header.comments.push("ballast-synth".to_string());
+    if let Some(u) = unit {
+        ply.header
+            .comments
+            .push(format!("{} {u}", crate::UNIT_WORD));
+    }
     let mut vdef = ElementDef::new("vertex".to_string());
     for k in ["x", "y", "z"] {
         vdef.properties.add(PropertyDef::new(
@@ -187,8 +194,8 @@ fn build(mesh: &TriMesh, encoding: Encoding) -> Ply<DefaultElement> {
     ply
 }
 
-fn encode(mesh: &TriMesh, encoding: Encoding) -> Result<Vec<u8>, String> {
-    let mut ply = build(mesh, encoding);
+fn encode(mesh: &TriMesh, encoding: Encoding, unit: Option<Unit>) -> Result<Vec<u8>, String> {
+    let mut ply = build(mesh, encoding, unit);
     let mut out = Vec::new();
     ply_rs_bw::writer::Writer::new()
         .write_ply(&mut out, &mut ply)
@@ -196,14 +203,19 @@ fn encode(mesh: &TriMesh, encoding: Encoding) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// Binary little-endian PLY of `mesh` (double positions, `list uchar uint vertex_indices`).
-pub fn to_bytes(mesh: &TriMesh) -> Result<Vec<u8>, String> {
-    encode(mesh, Encoding::BinaryLittleEndian)
+/// Binary little-endian PLY of `mesh` (double positions, `list uchar uint vertex_indices`),
+/// with a `comment unit m` line where `unit` is given.
+pub fn to_bytes(mesh: &TriMesh, unit: Option<Unit>) -> Result<Vec<u8>, String> {
+    encode(mesh, Encoding::BinaryLittleEndian, unit)
 }
 
 /// The same PLY in another encoding (ascii or big-endian), for tools and tests.
-pub fn to_bytes_with(mesh: &TriMesh, encoding: Encoding) -> Result<Vec<u8>, String> {
-    encode(mesh, encoding)
+pub fn to_bytes_with(
+    mesh: &TriMesh,
+    encoding: Encoding,
+    unit: Option<Unit>,
+) -> Result<Vec<u8>, String> {
+    encode(mesh, encoding, unit)
 }
 
 pub use ply_rs_bw::ply::Encoding as PlyEncoding;

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use ballast_core::Unit;
-use ballast_mesh::{load, ply, read, stl, write, MeshError, Problem, TriMesh};
+use ballast_mesh::{declared_unit, load, ply, read, stl, write, MeshError, Problem, TriMesh};
 
 /// A closed, outward tetrahedron with awkward coordinates (not representable in f32).
 fn tetra() -> TriMesh {
@@ -30,7 +30,7 @@ fn obj_and_binary_ply_round_trip_bit_exactly() {
     let dir = tempfile::tempdir().unwrap();
     for name in ["t.obj", "t.ply", "T.PLY"] {
         let p = dir.path().join(name);
-        write(&p, &tetra()).unwrap();
+        write(&p, &tetra(), None).unwrap();
         assert_eq!(read(&p, Unit::M).unwrap(), tetra(), "{name}");
         assert_eq!(load(&p, Unit::M).unwrap(), tetra(), "{name}");
     }
@@ -42,7 +42,7 @@ fn obj_and_binary_ply_round_trip_bit_exactly() {
 fn stl_round_trips_to_single_precision_and_welds() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("t.stl");
-    write(&p, &tetra()).unwrap();
+    write(&p, &tetra(), None).unwrap();
     let back = load(&p, Unit::M).unwrap();
     assert_eq!(back.triangles.len(), 4);
     assert_eq!(back.vertices.len(), 4);
@@ -98,7 +98,7 @@ property double y\nproperty double z\nelement face 4\nproperty list uchar uint v
         let p = tmp(
             dir.path(),
             "w.ply",
-            &ply::to_bytes_with(&tetra(), enc).unwrap(),
+            &ply::to_bytes_with(&tetra(), enc, None).unwrap(),
         );
         let m = read(&p, Unit::M).unwrap();
         assert_eq!(m.triangles, tetra().triangles);
@@ -110,7 +110,7 @@ property double y\nproperty double z\nelement face 4\nproperty list uchar uint v
 fn units_scale_coordinates_to_metres() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("t.obj");
-    write(&p, &tetra()).unwrap();
+    write(&p, &tetra(), None).unwrap();
     let v_m = read(&p, Unit::M).unwrap().signed_volume();
     for (u, s) in [(Unit::Mm, 1e-3), (Unit::Cm, 1e-2), (Unit::In, 0.0254)] {
         let v = read(&p, u).unwrap().signed_volume();
@@ -224,7 +224,7 @@ fn truncated_or_garbage_files_give_errors_not_panics() {
     }
     for name in ["t.ply", "t.stl", "t.obj"] {
         let p = dir.path().join(name);
-        write(&p, &big).unwrap();
+        write(&p, &big, None).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         for cut in [1, 7, 40, 83, 84, 100, bytes.len() / 2, bytes.len() - 3] {
             let q = tmp(
@@ -244,4 +244,55 @@ fn truncated_or_garbage_files_give_errors_not_panics() {
     assert!(load(&q, Unit::M).is_err());
     let q = tmp(dir.path(), "huge.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty double x\nproperty double y\nproperty double z\nend_header\n\x01\x02");
     assert!(load(&q, Unit::M).is_err());
+}
+
+/// What the writers declare, `declared_unit` reads back; other tools' spellings are
+/// understood, an unknown unit is an error naming it, and files that say nothing (the
+/// MeshLab scans, STL, a unit word after the first OBJ statement) declare nothing.
+#[test]
+fn declared_units_round_trip_and_foreign_spellings_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["t.ply", "t.obj", "t.stl"] {
+        let p = dir.path().join(name);
+        write(&p, &tetra(), Some(Unit::Cm)).unwrap();
+        let want = (!name.ends_with("stl")).then_some(Unit::Cm);
+        assert_eq!(declared_unit(&p).unwrap(), want, "{name}");
+        // The declaration changes no coordinate.
+        assert_eq!(read(&p, Unit::M).unwrap().vertices.len(), 4);
+        write(&p, &tetra(), None).unwrap();
+        assert_eq!(declared_unit(&p).unwrap(), None, "{name}");
+    }
+    let ply = |comment: &str| {
+        format!(
+            "ply\nformat ascii 1.0\ncomment {comment}\nelement vertex 0\nproperty float x\n\
+             property float y\nproperty float z\nend_header\n"
+        )
+    };
+    for (comment, want) in [
+        ("Units: millimeters", Some(Unit::Mm)),
+        ("units metres", Some(Unit::M)),
+        ("UNIT in", Some(Unit::In)),
+        ("unit is arbitrary here", None),
+        ("made by a scanner", None),
+    ] {
+        let p = tmp(dir.path(), "c.ply", ply(comment).as_bytes());
+        assert_eq!(declared_unit(&p).unwrap(), want, "{comment}");
+    }
+    let p = tmp(dir.path(), "c.ply", ply("unit furlongs").as_bytes());
+    let e = declared_unit(&p).unwrap_err().to_string();
+    assert!(e.contains("c.ply") && e.contains("'furlongs'"), "{e}");
+    let p = tmp(
+        dir.path(),
+        "late.obj",
+        b"# made by hand\nv 0 0 0\n# unit m\n",
+    );
+    assert_eq!(declared_unit(&p).unwrap(), None);
+    let p = tmp(
+        dir.path(),
+        "early.obj",
+        b"\n# made by hand\n#unit: mm\nv 0 0 0\n",
+    );
+    assert_eq!(declared_unit(&p).unwrap(), Some(Unit::Mm));
+    let scans = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/scans");
+    assert_eq!(declared_unit(&scans.join("Ballast_1.obj")).unwrap(), None);
 }

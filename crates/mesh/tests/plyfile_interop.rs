@@ -58,7 +58,7 @@ fn plyfile_reads_our_binary_ply_and_we_read_plyfiles_big_endian_ply() {
     let dir = tempfile::tempdir().unwrap();
     let ours = dir.path().join("ours.ply");
     let theirs = dir.path().join("theirs.ply");
-    ballast_mesh::write(&ours, &octahedron()).unwrap();
+    ballast_mesh::write(&ours, &octahedron(), Some(Unit::M)).unwrap();
     let out = Command::new(&py)
         .arg("-c")
         .arg(SCRIPT)

@@ -131,15 +131,21 @@ fn generate(
     .and_then(|r| serde_json::to_string(&r).map_err(err))
 }
 
-/// Morphology of a mesh file (lengths in `unit`) as JSON, like one entry of `morph --json`.
+/// Morphology of a mesh file as JSON, like one entry of `morph --json`: read in the unit its
+/// header declares, else in `unit` (default m), and reported in `unit` (default: the unit read in).
 #[pyfunction]
-#[pyo3(signature = (path, unit="m"))]
-fn morph(py: Python<'_>, path: PathBuf, unit: &str) -> PyResult<String> {
-    let u: ballast_core::Unit = unit
-        .parse()
-        .map_err(|e| err(format!("unit '{unit}': {e}")))?;
+#[pyo3(signature = (path, unit=None))]
+fn morph(py: Python<'_>, path: PathBuf, unit: Option<&str>) -> PyResult<String> {
+    let given: Option<ballast_core::Unit> = unit
+        .map(|u| u.parse().map_err(|e| err(format!("unit '{u}': {e}"))))
+        .transpose()?;
     py.detach(|| {
-        let mesh = ballast_mesh::load(&path, u).map_err(err)?;
+        let read_in = ballast_mesh::declared_unit(&path)
+            .map_err(err)?
+            .or(given)
+            .unwrap_or(ballast_core::Unit::M);
+        let u = given.unwrap_or(read_in);
+        let mesh = ballast_mesh::load(&path, read_in).map_err(err)?;
         let m = ballast_shapes::Morphology::of(&mesh)
             .map_err(|e| err(format!("{}: morphology: {e}", path.display())))?
             .scaled(1.0 / u.metres());

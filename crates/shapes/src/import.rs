@@ -13,7 +13,8 @@ use rayon::prelude::*;
 use crate::library::Source;
 use crate::{procedural, Library, ShapeError};
 
-/// Imports `files` (OBJ, PLY or STL, coordinates in `unit`) as a library, in the given order,
+/// Imports `files` (OBJ, PLY or STL, coordinates in `unit` unless a file declares its own,
+/// [`ballast_mesh::declared_unit`]) as a library, in the given order,
 /// with collision hulls of at most [`procedural::MAX_HULL_FACES`] triangles; also returns
 /// where each shape came from. Names are the file stems, made unique with a numeric suffix.
 ///
@@ -47,6 +48,7 @@ pub fn import_with(
         .zip(names)
         .enumerate()
         .map(|(i, (f, name))| {
+            let unit = ballast_mesh::declared_unit(f)?.unwrap_or(unit);
             let mesh = ballast_mesh::load(f, unit)?;
             let v = mesh.signed_volume();
             let d_eq_m = 2.0 * (3.0 * v / (4.0 * std::f64::consts::PI)).cbrt();

@@ -191,8 +191,8 @@ pub fn save_with_sources(lib: &Library, sources: &[Source], dir: &Path) -> Resul
     for (i, s) in lib.shapes.iter().enumerate() {
         let mesh = format!("meshes/{}.ply", s.name);
         let hull = format!("hulls/{}.ply", s.name);
-        ballast_mesh::write(&dir.join(&mesh), &s.mesh)?;
-        ballast_mesh::write(&dir.join(&hull), &s.hull)?;
+        ballast_mesh::write(&dir.join(&mesh), &s.mesh, None)?;
+        ballast_mesh::write(&dir.join(&hull), &s.hull, None)?;
         entries.push(Entry {
             id: s.id,
             name: s.name.clone(),

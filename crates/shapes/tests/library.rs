@@ -155,13 +155,13 @@ fn loading_refuses_a_library_whose_meshes_do_not_match_its_json() {
     // Swap two meshes: the stored volumes no longer match (both are d_eq = 1, so scale one).
     let mut m = lib.shapes[0].mesh.clone();
     m.scale(1.1);
-    ballast_mesh::write(&dir.path().join("meshes/rock_0000.ply"), &m).unwrap();
+    ballast_mesh::write(&dir.path().join("meshes/rock_0000.ply"), &m, None).unwrap();
     let err = Library::load(dir.path()).unwrap_err().to_string();
     assert!(err.contains("rock_0000") && err.contains("volume"), "{err}");
     std::fs::write(dir.path().join("meshes/rock_0001.ply"), b"").unwrap();
     std::fs::write(
         dir.path().join("meshes/rock_0000.ply"),
-        ballast_mesh::ply::to_bytes(&lib.shapes[0].mesh).unwrap(),
+        ballast_mesh::ply::to_bytes(&lib.shapes[0].mesh, None).unwrap(),
     )
     .unwrap();
     let err = Library::load(dir.path()).unwrap_err().to_string();

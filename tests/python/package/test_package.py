@@ -524,6 +524,10 @@ def test_morph_gradation_and_evaluate_return_plain_dicts(datasets: Dict[str, Pat
     r = subprocess.run([str(cli), "morph", str(mesh), "--unit", "mm", "--json"], capture_output=True, text=True, check=True)
     assert [m] == json.loads(r.stdout)
     assert m["triangles"] > 0 and m["morphology"]["volume"] > 0
+    # The mesh says it is in metres: read in them whatever `unit`, reported in `unit`.
+    in_m = ballast_synth.morph(mesh)
+    assert in_m["unit"] == "m" and 0.002 < in_m["morphology"]["d_eq"] < 0.1
+    assert in_m["morphology"]["volume"] == pytest.approx(m["morphology"]["volume"] * 1e-9, rel=1e-9)
     gt = datasets["py"] / "coco" / "annotations.json"
     coco = json.loads(gt.read_text())
     perfect = [dict(a, score=1.0) for a in coco["annotations"]]

@@ -15,9 +15,11 @@ pub struct Args {
     /// Print JSON (one object per file) instead of a table.
     #[arg(long)]
     json: bool,
-    /// Unit of the files' coordinates; lengths are reported in the same unit.
-    #[arg(long, default_value = "mm", value_name = "mm|cm|m|in")]
-    unit: Unit,
+    /// Unit of the coordinates of files whose header declares none (default mm), and of the
+    /// lengths reported (default: the first file's unit). A PLY or OBJ file that declares its
+    /// unit (`comment unit m`, as ballast-synth's particle meshes do) is read in that unit.
+    #[arg(long, value_name = "mm|cm|m|in")]
+    unit: Option<Unit>,
 }
 
 /// `x` with `decimals` places, or more where that would leave under five significant digits
@@ -34,16 +36,21 @@ fn fixed(x: f64, decimals: usize) -> String {
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::with_capacity(args.files.len());
+    let mut report_unit = args.unit;
     for f in &args.files {
-        let mesh = ballast_mesh::load(f, args.unit)?;
+        let unit = ballast_mesh::declared_unit(f)?
+            .or(args.unit)
+            .unwrap_or(Unit::Mm);
+        let u = *report_unit.get_or_insert(unit);
+        let mesh = ballast_mesh::load(f, unit)?;
         let m = Morphology::of(&mesh).with_context(|| format!("{}: morphology", f.display()))?;
-        if let Some(w) = ballast_core::units::unit_doubt(m.d_eq, args.unit) {
+        if let Some(w) = ballast_core::units::unit_doubt(m.d_eq, unit) {
             eprintln!("warning: {}: {w}", f.display());
         }
-        let m = m.scaled(1.0 / args.unit.metres());
+        let m = m.scaled(1.0 / u.metres());
         rows.push((f, mesh.triangles.len(), m));
     }
-    let u = args.unit;
+    let u = report_unit.unwrap_or(Unit::Mm);
     if args.json {
         let out: Vec<serde_json::Value> = rows
             .iter()

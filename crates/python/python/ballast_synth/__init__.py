@@ -160,12 +160,12 @@ def _plain(value: Any, what: str, path: str = "") -> Any:
     raise fail(f"a {type(value).__name__}, not a number, string, list or dict")
 
 
-def morph(path: PathLike, unit: str = "m") -> dict[str, Any]:
-    """Morphology of a mesh file (PLY, STL, OBJ) whose coordinates are in ``unit`` (mm, cm, m,
-    in; lengths are reported in it too): volume, area, equivalent diameter, Feret box
+def morph(path: PathLike, unit: Optional[str] = None) -> dict[str, Any]:
+    """Morphology of a mesh file (PLY, STL, OBJ): volume, area, equivalent diameter, Feret box
     a <= b <= c, flatness-elongation ratio, sphericity, angularity and convexity, the fields
-    of ``ballast-synth morph --json``. The default is metres, the unit of the meshes a dataset
-    writes; the command line's ``--unit`` defaults to mm, the unit of laser scans."""
+    of ``ballast-synth morph --json``. A file whose header declares its unit (the meshes a
+    dataset writes say metres) is read in it; any other in ``unit`` (mm, cm, m, in; default
+    m). Lengths are reported in ``unit``, or where it is not given in the unit read in."""
     result: dict[str, Any] = json.loads(_native.morph(os.fspath(path), unit))
     return result
 
