@@ -102,6 +102,9 @@ where
         }
         // One line: the outermost context first, then each cause.
         eprintln!("error: {e:#}");
+        if e.downcast_ref::<cmd::generate::ScenesBusy>().is_some() {
+            return cmd::generate::ScenesBusy::EXIT;
+        }
         return 1;
     }
     0

@@ -318,6 +318,21 @@ fn two_shards_plus_finalize_equal_one_unsharded_run() {
         err.contains("s00000-fi7") && err.contains("not complete"),
         "{err}"
     );
+    // A scene another live process holds is left to it, and the run says so with exit
+    // status 75 (try again later): a scheduler retries the task instead of counting it done.
+    let held = ballast_dataset::DatasetLayout::new(&out)
+        .lock_scene("s00000-fi7")
+        .unwrap()
+        .unwrap();
+    let o = generate(&cfg, &out, &["--shard", "0/2"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.code() == Some(75) && err.contains("s00000-fi7") && err.contains("live process"),
+        "{:?} {err}",
+        o.status
+    );
+    assert!(!out.join("scenes/s00000-fi7").exists());
+    drop(held);
     ok(&generate(&cfg, &out, &["--shard", "0/2"]));
     // Finalize records the config the scenes were made with: another one is refused...
     let o = generate(&cfg, &out, &["--finalize", "--spp", "9"]);

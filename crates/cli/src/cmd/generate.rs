@@ -196,8 +196,37 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(table) = &report.table {
         print_table(&DatasetLayout::new(&a.out), table)?;
     }
+    if !report.busy.is_empty() {
+        return Err(ScenesBusy(report.busy).into());
+    }
     Ok(())
 }
+
+/// The run did all it could, but left scenes to another live process that holds their locks
+/// (a resubmitted task while the first still runs, a lingering pod, a dead node's lock
+/// before its lease ends). Not success: a Slurm `afterok` finalize or a Kubernetes Job must
+/// not count the shard done. The exit status is [`ScenesBusy::EXIT`], "try again later".
+#[derive(Debug)]
+pub struct ScenesBusy(pub Vec<String>);
+
+impl ScenesBusy {
+    /// `EX_TEMPFAIL` of `sysexits.h`.
+    pub const EXIT: i32 = 75;
+}
+
+impl std::fmt::Display for ScenesBusy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} scene(s) left to another live process that is generating them ({}); the rest \
+             is done: run this again once that process has ended",
+            self.0.len(),
+            self.0.join(", ")
+        )
+    }
+}
+
+impl std::error::Error for ScenesBusy {}
 
 fn print_table(
     layout: &DatasetLayout,
