@@ -214,6 +214,7 @@ fn bad_pile_input_fails_with_a_clear_message() {
     for (args, needle) in [
         (vec!["--density", "0"], "density"),
         (vec!["--density", "-5"], "density"),
+        (vec!["--density", "1e300"], "= 1e300: must be 500 to 10000"),
         (vec!["--gradation", "nosuch"], "nosuch"),
         (vec!["--layout", "round"], "--layout 'round'"),
         (

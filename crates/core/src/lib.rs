@@ -9,6 +9,7 @@ pub mod interop;
 pub mod plot;
 pub mod progress;
 pub mod rng;
+pub mod text;
 pub mod units;
 
 pub use rng::{Rng, SeedKey};

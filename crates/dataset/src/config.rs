@@ -63,6 +63,7 @@
 
 use std::path::Path;
 
+use ballast_core::text::compact_numbers;
 use ballast_grading::GradationSpec;
 use ballast_render::camera::{CameraKind, Trajectory};
 use ballast_render::light::LightingName;
@@ -97,7 +98,7 @@ pub enum ConfigError {
         message: String,
     },
     /// A value is out of range.
-    #[error("config: `{key}` = {value}: {reason}")]
+    #[error("config: `{key}` = {}: {reason}", compact_numbers(.value))]
     Value {
         /// Dotted key, e.g. `render.spp`.
         key: String,
@@ -107,7 +108,7 @@ pub enum ConfigError {
         reason: String,
     },
     /// A value out of range, with where it is written: `FILE: line N` or a dict's name.
-    #[error("{at}: `{key}` = {value}: {reason}")]
+    #[error("{at}: `{key}` = {}: {reason}", compact_numbers(.value))]
     ValueAt {
         /// The file and line, or the dict's name.
         at: String,
@@ -548,11 +549,11 @@ impl Config {
                 &format!("must be more than 0 and at most {MAX_DEPTH_LAYERS}"),
             ));
         }
-        if !(p.density_kg_m3.is_finite() && p.density_kg_m3 > 0.0) {
+        if !ballast_pile::DENSITY_KG_M3.contains(&p.density_kg_m3) {
             return Err(bad(
                 "pile.density_kg_m3",
                 p.density_kg_m3,
-                "must be positive",
+                ballast_pile::DENSITY_LIMIT,
             ));
         }
         if let Some(f) = p.friction.filter(|f| !(f.is_finite() && *f >= 0.0)) {
@@ -862,6 +863,25 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("pile.density_kg_m3") && e.contains("-3"), "{e}");
+        // A density whose masses overflow is refused, and a huge value is shown as written,
+        // not as 301 digits that bury the message.
+        for (text, shown) in [
+            (
+                "[pile]\ndensity_kg_m3 = 1e300\n",
+                "= 1e300: must be 500 to 10000",
+            ),
+            (
+                "[pile]\ncontainer_m = [-1e300, 0.3]\n",
+                "= [-1e300, 0.3]: both sides",
+            ),
+            (
+                "[appearance]\nwet = -1e-300\n",
+                "`appearance.wet` = -1e-300",
+            ),
+        ] {
+            let e = Config::parse(text, "c.toml").unwrap_err().to_string();
+            assert!(e.contains(shown) && e.len() < 200, "{e}");
+        }
         for (line, key) in [
             ("fines_porosity = 1.0", "pile.fines_porosity"),
             (

@@ -1,6 +1,9 @@
 //! Errors of the grading stage; each names the gradation, sieve or value at fault.
 
-/// Why a gradation could not be built, parsed or sampled.
+use ballast_core::text::compact_numbers as c;
+
+/// Why a gradation could not be built, parsed or sampled. Numbers of absurd length (a sieve
+/// of 1e300 mm, printed in full) are shown in scientific form.
 #[derive(Debug, thiserror::Error)]
 pub enum GradingError {
     /// No preset of that name.
@@ -12,7 +15,7 @@ pub enum GradingError {
         known: String,
     },
     /// A table that is not a valid cumulative distribution.
-    #[error("gradation '{name}': {problem}")]
+    #[error("gradation '{}': {}", c(.name), c(.problem))]
     Invalid {
         /// The gradation's name.
         name: String,
@@ -28,7 +31,7 @@ pub enum GradingError {
         passing: f64,
     },
     /// The requested fouling cannot be reached with these components.
-    #[error("cannot foul '{clean}' to FI = {target}: {reason}")]
+    #[error("cannot foul '{clean}' to FI = {}: {}", c(&.target.to_string()), c(.reason))]
     Unreachable {
         /// The clean gradation.
         clean: String,
@@ -38,7 +41,7 @@ pub enum GradingError {
         reason: String,
     },
     /// A bad sampling parameter (count range, density, empty library).
-    #[error("particle sampling: {0}")]
+    #[error("particle sampling: {}", c(.0))]
     Sampling(String),
     /// A TOML gradation file could not be read or parsed.
     #[error("{file}: {message}")]

@@ -287,6 +287,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("50000 mm") && e.contains("unit"), "{e}");
+        // ... and one of 1e300 m is shown so, not as 304 digits.
+        let e = Gradation::new("huge", vec![(0.001, 10.0), (1e300, 100.0)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sieve size 1e303 mm") && e.len() < 120, "{e}");
         assert!(Gradation::new("ok", vec![(0.001, 10.0), (1.0, 100.0)]).is_ok());
     }
 

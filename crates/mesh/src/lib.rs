@@ -131,6 +131,17 @@ pub fn read(path: &Path, unit: Unit) -> Result<TriMesh, MeshError> {
         Format::Ply => ply::parse(&bytes).map_err(parse("PLY"))?,
         Format::Stl => stl::parse(&bytes).map_err(parse("STL"))?,
     };
+    // Checked as written, before the unit's scale: the message shows the file's own number.
+    if let Some((vertex, value)) = mesh.vertices.iter().enumerate().find_map(|(i, p)| {
+        p.iter()
+            .find(|x| x.abs() > validate::MAX_COORDINATE)
+            .map(|&x| (i, x))
+    }) {
+        return Err(MeshError::Invalid {
+            path: path.display().to_string(),
+            problem: Problem::TooFar { vertex, value },
+        });
+    }
     let s = unit.metres();
     if s != 1.0 {
         mesh.scale(s);

@@ -23,6 +23,14 @@ pub enum Problem {
     /// A coordinate is NaN or infinite.
     #[error("vertex {0} has a non-finite coordinate")]
     NonFinite(usize),
+    /// A coordinate so large that areas and volumes overflow: an export or unit error.
+    #[error("vertex {vertex} has a coordinate of {value:e}, beyond +-{MAX_COORDINATE:e} (an export or unit error?)")]
+    TooFar {
+        /// Vertex index.
+        vertex: usize,
+        /// The coordinate.
+        value: f64,
+    },
     /// A face refers to a vertex that does not exist.
     #[error("triangle {triangle} refers to vertex {index}, but there are only {count} vertices")]
     IndexOutOfRange {
@@ -53,6 +61,12 @@ pub enum Problem {
     #[error("the mesh is {0} separate closed surfaces (a stray fragment, or a cavity's inner shell); a particle is one")]
     Pieces(u32),
 }
+
+/// The largest coordinate [`repair`] takes, in the mesh's unit. Far beyond any real mesh,
+/// georeferenced scans included (a UTM northing is ~5e6 m), and far below where the cross
+/// products of areas and volumes overflow (~1e100): a mesh at 1e300 was refused as "all
+/// triangles degenerate", which sent its user looking for the wrong fault.
+pub const MAX_COORDINATE: f64 = 1e12;
 
 /// What [`repair`] changed.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -100,6 +114,11 @@ pub fn repair(mesh: &TriMesh) -> Result<(TriMesh, RepairReport), Problem> {
         .position(|p| !p.iter().all(|x| x.is_finite()))
     {
         return Err(Problem::NonFinite(i));
+    }
+    for (vertex, p) in mesh.vertices.iter().enumerate() {
+        if let Some(&value) = p.iter().find(|x| x.abs() > MAX_COORDINATE) {
+            return Err(Problem::TooFar { vertex, value });
+        }
     }
     let n = mesh.vertices.len();
     for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -434,6 +453,16 @@ pub(crate) mod tests {
         let mut c = cube();
         c.vertices[2][1] = f64::NAN;
         assert_eq!(repair(&c).unwrap_err(), Problem::NonFinite(2));
+        let mut c = cube();
+        c.vertices[3][0] = -1e300;
+        let e = repair(&c).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "vertex 3 has a coordinate of -1e300, beyond +-1e12 (an export or unit error?)"
+        );
+        let mut c = cube();
+        c.vertices.iter_mut().for_each(|p| p[2] += 5.5e6); // a UTM northing
+        assert!(repair(&c).is_ok());
         let mut c = cube();
         c.triangles[0][0] = 99;
         assert!(matches!(

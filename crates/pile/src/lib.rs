@@ -37,7 +37,10 @@ pub use terrain::Terrain;
 #[derive(Debug, thiserror::Error)]
 pub enum PileError {
     /// A configuration value is out of range.
-    #[error("invalid pile setting `{field}` = {value}: {reason}")]
+    #[error(
+        "invalid pile setting `{field}` = {}: {reason}",
+        ballast_core::text::compact_numbers(.value)
+    )]
     InvalidConfig {
         /// Field name as in the config.
         field: &'static str,
@@ -259,6 +262,14 @@ pub const MAX_CONTAINER_M: f64 = 5.0;
 pub const CONTAINER_LIMIT: &str =
     "must be at most 5 m: the fines grid of 2 mm cells would not fit in memory";
 
+/// Rock densities a pile takes, kg/m^3. Ballast rock and slag are 2,400-3,600; outside a
+/// generous margin a typo (26500, or 1e300, whose masses overflowed into `null` in
+/// scene.json) would settle nonsense.
+pub const DENSITY_KG_M3: std::ops::RangeInclusive<f64> = 500.0..=10_000.0;
+
+/// Why [`DENSITY_KG_M3`] bounds the density, for error messages.
+pub const DENSITY_LIMIT: &str = "must be 500 to 10000 kg/m^3 (ballast rock is 2400-3600)";
+
 /// Settings of the pile stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PileConfig {
@@ -375,7 +386,13 @@ impl PileConfig {
             }
         }
         pos("container.wall_height", self.container.wall_height)?;
-        pos("density", self.density)?;
+        if !DENSITY_KG_M3.contains(&self.density) {
+            return Err(PileError::InvalidConfig {
+                field: "density",
+                value: format!("{}", self.density),
+                reason: DENSITY_LIMIT,
+            });
+        }
         nonneg("friction", self.friction)?;
         nonneg("restitution", self.restitution)?;
         if self.restitution > 1.0 {
