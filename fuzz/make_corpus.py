@@ -192,6 +192,14 @@ def label_seeds(dataset, assets):
     return out
 
 
+def photo_seeds(assets):
+    # photo input: the file itself; a PNG, Pillow's baseline and progressive JPEGs.
+    out = {"a.png": png(16, 12), "rgb.png": png(8, 8, rgb=True)}
+    for name in ["a.png", "p.jpg", "p_prog.jpg"]:
+        out["asset_" + name] = open(os.path.join(assets, name), "rb").read()
+    return out
+
+
 def scene_seeds(dataset):
     if not dataset:
         return {}
@@ -262,6 +270,7 @@ def main():
         "coco_eval_structured": {"bytes": bytes(range(256))},
         "rle": rle_seeds(a.dataset),
         "label_map": label_seeds(a.dataset, os.path.join(here, "assets")),
+        "photo": photo_seeds(os.path.join(here, "assets")),
         "saved_scene": scene_seeds(a.dataset),
         "library": library_seeds(a.library),
     }

@@ -42,6 +42,22 @@ fn write_png(path: &Path, w: u32, h: u32) {
         .unwrap();
 }
 
+/// A `w` x `h` JPEG as a phone stores a photo taken sideways: EXIF orientation 6 (shown
+/// turned a quarter clockwise).
+fn sideways_jpeg(w: u32, h: u32) -> Vec<u8> {
+    let mut jpg = std::io::Cursor::new(Vec::new());
+    image::RgbImage::new(w, h)
+        .write_to(&mut jpg, image::ImageFormat::Jpeg)
+        .unwrap();
+    let jpg = jpg.into_inner();
+    let app1: &[u8] = b"Exif\0\0MM\0*\0\0\0\x08\0\x01\x01\x12\0\x03\0\0\0\x01\0\x06\0\0\0\0\0\0";
+    let mut out = jpg[..2].to_vec();
+    out.extend_from_slice(&[0xFF, 0xE1, 0, app1.len() as u8 + 2]);
+    out.extend_from_slice(app1);
+    out.extend_from_slice(&jpg[2..]);
+    out
+}
+
 /// A VIA 2.x project over two images with every region shape, categories in attribute "type".
 fn via_fixture(dir: &Path) -> PathBuf {
     let imgs = dir.join("imgs");
@@ -212,6 +228,39 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
             && e.contains("2 points"),
         "{e}"
     );
+    // A phone photo stored sideways (EXIF orientation 6): VIA in a browser shows it turned,
+    // the Python readers do not, so it is refused with the remedy.
+    std::fs::write(imgs.join("b.jpg"), sideways_jpeg(50, 71)).unwrap();
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&project).unwrap()).unwrap();
+    v["_via_img_metadata"]["b.png99"]["filename"] = json!("b.jpg");
+    let sideways = dir.path().join("sideways.json");
+    std::fs::write(&sideways, v.to_string()).unwrap();
+    let e = run_err(&[
+        "coco",
+        "from-via",
+        s(&sideways),
+        "--images",
+        s(&imgs),
+        "--out",
+        s(&out),
+    ]);
+    assert!(
+        e.contains("b.jpg") && e.contains("EXIF orientation 6") && e.contains("auto-orient"),
+        "{e}"
+    );
+    // An image cut short (an interrupted copy): its header gives a size, but it is refused.
+    let whole = std::fs::read(imgs.join("b.png")).unwrap();
+    std::fs::write(imgs.join("b.png"), &whole[..50]).unwrap();
+    let e = run_err(&[
+        "coco",
+        "from-via",
+        s(&project),
+        "--images",
+        s(&imgs),
+        "--out",
+        s(&out),
+    ]);
+    assert!(e.contains("b.png") && e.contains("cut short"), "{e}");
     // A missing image file.
     std::fs::remove_file(imgs.join("b.png")).unwrap();
     let e = run_err(&[
@@ -875,6 +924,26 @@ fn from_masks_leaves_ignored_values_out_and_names_a_broken_map_once() {
         );
     };
     refused("is 40 x 30, its photo");
+    // The photo stored sideways, shown turned to the map's size: said so.
+    std::fs::write(photos.join("a.JPG"), sideways_jpeg(h, w)).unwrap();
+    refused("is 30 x 40 as stored; its EXIF orientation 6 shows it turned to 40 x 30");
+    // A photo cut short: refused, naming it.
+    let mut jpg = std::io::Cursor::new(Vec::new());
+    image::RgbImage::new(w, h)
+        .write_to(&mut jpg, image::ImageFormat::Jpeg)
+        .unwrap();
+    let jpg = jpg.into_inner();
+    std::fs::write(photos.join("a.JPG"), &jpg[..jpg.len() - 2]).unwrap();
+    let e = run_err(&[
+        "coco",
+        "from-masks",
+        s(&maps),
+        "--images",
+        s(&photos),
+        "--out",
+        s(&out),
+    ]);
+    assert!(e.contains("a.JPG") && e.contains("cut short"), "{e}");
     image::RgbImage::new(w, h)
         .save(photos.join("a.JPG"))
         .unwrap();

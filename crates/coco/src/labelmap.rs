@@ -101,20 +101,27 @@ pub fn read_label_map(path: &Path) -> Result<LabelMap, CocoError> {
 /// fail before the decoder allocates gigabytes.
 pub const MAX_PIXELS_PER_FILE_BYTE: u64 = 4096;
 
-/// Refuses dimensions the file is too small to hold (see [`MAX_PIXELS_PER_FILE_BYTE`]).
+/// Most pixels in one label map: 16384 x 16384, the largest render. A map is held as 32-bit
+/// ids beside its decoded image, up to 8 bytes a pixel, so this bounds one map to 2 GB; a
+/// 60000 x 60000 map (a 3.5 MB file of mostly background) asked for 18 GB and aborted where
+/// memory was short. pycocotools would not take such an image either: tile it.
+pub const MAX_LABEL_PIXELS: u64 = 16384 * 16384;
+
+/// Refuses dimensions beyond [`MAX_LABEL_PIXELS`], or that the file is too small to hold (see
+/// [`MAX_PIXELS_PER_FILE_BYTE`]).
 fn check_claim(w: u32, h: u32, file_len: u64) -> Result<(), String> {
     let pixels = w as u64 * h as u64;
-    if pixels > u32::MAX as u64 {
-        return Err(format!(
-            "{w} x {h} = {pixels} pixels: COCO run lengths are 32-bit, so at most {} pixels",
-            u32::MAX
-        ));
-    }
     let most = file_len.saturating_mul(MAX_PIXELS_PER_FILE_BYTE);
     if pixels > most {
         return Err(format!(
             "the header claims {w} x {h} = {pixels} pixels, more than a {file_len}-byte file \
              can hold (at most {most})"
+        ));
+    }
+    if pixels > MAX_LABEL_PIXELS {
+        return Err(format!(
+            "{w} x {h} = {pixels} pixels: at most {MAX_LABEL_PIXELS} (16384 x 16384) in one \
+             label map; cut it into tiles"
         ));
     }
     Ok(())
@@ -332,14 +339,28 @@ fn photo_of(
             ));
         }
     };
-    let (pw, ph) = image::image_dimensions(&photo).map_err(|e| CocoError::Image {
-        path: photo.display().to_string(),
-        msg: e.to_string(),
-    })?;
+    let (pw, ph) = image::image_dimensions(&photo)
+        .map_err(|e| e.to_string())
+        .and_then(|wh| crate::photo::check_whole(&photo).map(|_| wh))
+        .map_err(|msg| CocoError::Image {
+            path: photo.display().to_string(),
+            msg,
+        })?;
     if (pw, ph) != (w, h) {
+        // A map drawn over the photo as a viewer shows it, turned by its EXIF orientation.
+        let hint = match crate::photo::turned(&photo) {
+            Some(o @ 5..=8) if (ph, pw) == (w, h) => format!(
+                " as stored; its EXIF orientation {o} shows it turned to {w} x {h}, which PIL \
+                 and pycocotools do not do: turn its pixels (`mogrify -auto-orient`)"
+            ),
+            _ => String::new(),
+        };
         return Err(CocoError::invalid(
             map,
-            format!("is {w} x {h}, its photo {} is {pw} x {ph}", photo.display()),
+            format!(
+                "is {w} x {h}, its photo {} is {pw} x {ph}{hint}",
+                photo.display()
+            ),
         ));
     }
     Ok(photo)

@@ -14,6 +14,7 @@ pub mod eval;
 pub mod labelmap;
 pub mod ops;
 pub mod paths;
+pub mod photo;
 pub mod rle;
 pub mod stats;
 pub mod types;

@@ -135,10 +135,25 @@ pub fn from_via(
                 format!("image '{filename}': file {} does not exist", path.display()),
             ));
         }
-        let (w, h) = image::image_dimensions(&path).map_err(|e| CocoError::Image {
-            path: path.display().to_string(),
-            msg: e.to_string(),
-        })?;
+        let (w, h) = image::image_dimensions(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|wh| crate::photo::check_whole(&path).map(|_| wh))
+            .map_err(|msg| CocoError::Image {
+                path: path.display().to_string(),
+                msg,
+            })?;
+        if let Some(o) = crate::photo::turned(&path) {
+            return Err(CocoError::Image {
+                path: path.display().to_string(),
+                msg: format!(
+                    "EXIF orientation {o}: a browser, and VIA in it, shows this photo turned, \
+                     while PIL, pycocotools and torchvision read its pixels as stored, so the \
+                     regions would miss the stones. Turn its pixels to match (`mogrify \
+                     -auto-orient {filename}` or `exiftran -ai {filename}`), then check the \
+                     regions in VIA again"
+                ),
+            });
+        }
         let img_id = ds.images.len() as u64 + 1;
         ds.images.push(Image {
             id: img_id,

@@ -103,7 +103,21 @@ fn files_claiming_far_more_than_they_hold_fail_fast_and_small() {
         &["huge.png", "claims 30000 x 30000"],
     );
     let p = write(d, "enormous.png", &png_claiming(100_000, 100_000));
-    check("png 1e10 px", || read(&p), &["enormous.png", "32-bit"]);
+    check(
+        "png 1e10 px",
+        || read(&p),
+        &["enormous.png", "claims 100000 x 100000"],
+    );
+    // A file large enough for its claim (mostly background compresses ~1000:1) is still
+    // refused past one render's size, before the decoder allocates gigabytes.
+    let mut padded = png_claiming(60_000, 60_000);
+    padded.extend(std::iter::repeat_n(0u8, 1 << 20));
+    let p = write(d, "orthomosaic.png", &padded);
+    check(
+        "png 3.6e9 px",
+        || read(&p),
+        &["orthomosaic.png", "60000 x 60000", "tiles"],
+    );
     let p = write(d, "huge.tif", &tiff32_claiming(50_000, 50_000));
     check(
         "tiff 2.5e9 px",
