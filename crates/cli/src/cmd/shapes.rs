@@ -33,7 +33,8 @@ enum Action {
         /// Scan files (.obj, .ply, .stl).
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
-        /// Unit of the scans' coordinates.
+        /// Unit of the scans' coordinates, where a file's header declares none (a PLY or OBJ
+        /// that says `unit m`, as ballast-synth's own meshes do, is read in its unit).
         #[arg(long, default_value = "mm", value_name = "mm|cm|m|in")]
         unit: Unit,
         /// Output folder.
