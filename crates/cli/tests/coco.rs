@@ -189,6 +189,17 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
     let project = via_fixture(dir.path());
     let imgs = dir.path().join("imgs");
     let out = dir.path().join("o.json");
+    let via_err = |project: &Path| {
+        run_err(&[
+            "coco",
+            "from-via",
+            s(project),
+            "--images",
+            s(&imgs),
+            "--out",
+            s(&out),
+        ])
+    };
     // Malformed JSON: file and line.
     let bad = dir.path().join("broken.json");
     std::fs::write(
@@ -196,15 +207,7 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
         "{\n  \"a.png1\": {\n    \"filename\": \"a.png\",,\n  }\n}\n",
     )
     .unwrap();
-    let e = run_err(&[
-        "coco",
-        "from-via",
-        s(&bad),
-        "--images",
-        s(&imgs),
-        "--out",
-        s(&out),
-    ]);
+    let e = via_err(&bad);
     assert!(e.contains("broken.json") && e.contains("line 3"), "{e}");
     // A polygon with two points: file, image and region index.
     let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&project).unwrap()).unwrap();
@@ -212,15 +215,7 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
         json!({"name": "polygon", "all_points_x": [1, 5], "all_points_y": [1, 9]});
     let two = dir.path().join("two.json");
     std::fs::write(&two, v.to_string()).unwrap();
-    let e = run_err(&[
-        "coco",
-        "from-via",
-        s(&two),
-        "--images",
-        s(&imgs),
-        "--out",
-        s(&out),
-    ]);
+    let e = via_err(&two);
     assert!(
         e.contains("two.json")
             && e.contains("'b.png'")
@@ -235,15 +230,7 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
     v["_via_img_metadata"]["b.png99"]["filename"] = json!("b.jpg");
     let sideways = dir.path().join("sideways.json");
     std::fs::write(&sideways, v.to_string()).unwrap();
-    let e = run_err(&[
-        "coco",
-        "from-via",
-        s(&sideways),
-        "--images",
-        s(&imgs),
-        "--out",
-        s(&out),
-    ]);
+    let e = via_err(&sideways);
     assert!(
         e.contains("b.jpg") && e.contains("EXIF orientation 6") && e.contains("auto-orient"),
         "{e}"
@@ -251,27 +238,11 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
     // An image cut short (an interrupted copy): its header gives a size, but it is refused.
     let whole = std::fs::read(imgs.join("b.png")).unwrap();
     std::fs::write(imgs.join("b.png"), &whole[..50]).unwrap();
-    let e = run_err(&[
-        "coco",
-        "from-via",
-        s(&project),
-        "--images",
-        s(&imgs),
-        "--out",
-        s(&out),
-    ]);
+    let e = via_err(&project);
     assert!(e.contains("b.png") && e.contains("cut short"), "{e}");
     // A missing image file.
     std::fs::remove_file(imgs.join("b.png")).unwrap();
-    let e = run_err(&[
-        "coco",
-        "from-via",
-        s(&project),
-        "--images",
-        s(&imgs),
-        "--out",
-        s(&out),
-    ]);
+    let e = via_err(&project);
     assert!(
         e.contains("project.json") && e.contains("b.png") && e.contains("does not exist"),
         "{e}"

@@ -339,13 +339,7 @@ fn photo_of(
             ));
         }
     };
-    let (pw, ph) = image::image_dimensions(&photo)
-        .map_err(|e| e.to_string())
-        .and_then(|wh| crate::photo::check_whole(&photo).map(|_| wh))
-        .map_err(|msg| CocoError::Image {
-            path: photo.display().to_string(),
-            msg,
-        })?;
+    let (pw, ph) = crate::photo::whole_size(&photo)?;
     if (pw, ph) != (w, h) {
         // A map drawn over the photo as a viewer shows it, turned by its EXIF orientation.
         let hint = match crate::photo::turned(&photo) {

@@ -37,6 +37,18 @@ pub fn check_whole(path: &Path) -> Result<(), String> {
     }
 }
 
+/// The size of the photo at `path` from its header, once [`check_whole`] finds it whole: what
+/// the importers record for an image.
+pub fn whole_size(path: &Path) -> Result<(u32, u32), crate::CocoError> {
+    image::image_dimensions(path)
+        .map_err(|e| e.to_string())
+        .and_then(|wh| check_whole(path).map(|_| wh))
+        .map_err(|msg| crate::CocoError::Image {
+            path: path.display().to_string(),
+            msg,
+        })
+}
+
 /// The EXIF orientation of the photo at `path` (2-8), where it has one that changes how it is
 /// shown; `None` for 1 (as stored), for none, and for formats without one.
 pub fn turned(path: &Path) -> Option<u8> {

@@ -135,13 +135,7 @@ pub fn from_via(
                 format!("image '{filename}': file {} does not exist", path.display()),
             ));
         }
-        let (w, h) = image::image_dimensions(&path)
-            .map_err(|e| e.to_string())
-            .and_then(|wh| crate::photo::check_whole(&path).map(|_| wh))
-            .map_err(|msg| CocoError::Image {
-                path: path.display().to_string(),
-                msg,
-            })?;
+        let (w, h) = crate::photo::whole_size(&path)?;
         if let Some(o) = crate::photo::turned(&path) {
             return Err(CocoError::Image {
                 path: path.display().to_string(),
