@@ -330,17 +330,20 @@ fn mesh_arrays(py: Python<'_>, m: ballast_mesh::TriMesh) -> PyResult<MeshArrays<
 }
 
 /// A library shape file (`meshes/shape_<id>.ply` of a compact dataset) posed as the particle
-/// `particle_json` (its record in `scene.json`) places it: the world mesh, by the pile's own
-/// `Particle::to_world`, as `read_mesh` gives it.
+/// `particle_json` (its record in `scene.json`: one of `particles`, or of
+/// `pile.small_particles`, the pile's own records) places it: the world mesh, by the pile's
+/// own `Particle::to_world`, as `read_mesh` gives it.
 #[pyfunction]
 fn pose_mesh<'py>(
     py: Python<'py>,
     path: PathBuf,
     particle_json: &str,
 ) -> PyResult<MeshArrays<'py>> {
-    let record: ballast_dataset::document::ParticleRecord =
-        serde_json::from_str(particle_json).map_err(|e| err(format!("particle record: {e}")))?;
-    let p = record.particle();
+    let p = match serde_json::from_str::<ballast_dataset::document::ParticleRecord>(particle_json) {
+        Ok(record) => record.particle(),
+        Err(e) => serde_json::from_str::<ballast_pile::Particle>(particle_json)
+            .map_err(|_| err(format!("particle record: {e}")))?,
+    };
     let mut m = py
         .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))
         .map_err(err)?;

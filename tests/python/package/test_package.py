@@ -126,6 +126,31 @@ def test_scene_mesh_is_the_world_mesh_with_world_or_compact_meshes(datasets: Dic
         compact.mesh("3")  # type: ignore[arg-type]
 
 
+def test_scene_mesh_of_the_paper_layouts_small_particles_with_compact_meshes(work: Path) -> None:
+    """The paper layout labels its small particles too, whose poses are under
+    ``pile.small_particles``: Scene.mesh gives each the world mesh, with compact meshes too."""
+    import tomllib
+
+    cfg = tomllib.loads((work / "tiny.toml").read_text())
+    cfg["gradations"] = ["fi39"]
+    cfg["pile"]["layout"] = "paper"
+    meshes = {}
+    for mode in ("world", "compact"):
+        out = work / f"paper-{mode}"
+        cfg.setdefault("outputs", {})["meshes"] = mode
+        ballast_synth.generate(cfg, out=out, threads=2, progress=False)
+        meshes[mode] = Dataset(out)[0]
+    world, compact = meshes["world"], meshes["compact"]
+    small = [int(p["id"]) for p in world.meta["pile"]["small_particles"]]
+    boxes = json.loads((world.dir / "boxes3d.json").read_text())["boxes"]
+    labelled = {int(b["particle_id"]) for b in boxes}
+    assert len(small) > 20 and set(small) <= labelled
+    for pid in small:
+        v, f = world.mesh(pid)
+        cv, cf = compact.mesh(pid)
+        assert np.array_equal(cf, f) and np.abs(cv - v).max() < 1e-9, pid
+
+
 def test_a_bad_config_raises_naming_key_and_line_and_completed_scenes_stay(
     datasets: Dict[str, Path], work: Path, cli: Path
 ) -> None:

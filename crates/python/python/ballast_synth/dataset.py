@@ -296,12 +296,19 @@ class Scene:
 
     def _poses(self) -> Dict[int, Dict[str, Any]]:
         """``scene.json``'s particles by id, read once per Scene: meshing every particle of a
-        compact dataset would otherwise parse the file once per particle."""
+        compact dataset would otherwise parse the file once per particle. The coarse particles
+        and the small ones on the fines (``pile.small_particles``), which the paper layout
+        labels too."""
         if self._pose_cache is None:
+            poses: Dict[int, Dict[str, Any]] = {}
+            key = "particles"
             try:
-                self._pose_cache = {int(p["id"]): p for p in self.meta["particles"]}
-            except (KeyError, TypeError, ValueError) as e:
-                raise BallastError(f"{self.dir / 'scene.json'}: particles: {_what(e)}") from None
+                poses.update((int(p["id"]), p) for p in self.meta["particles"])
+                key = "pile.small_particles"
+                poses.update((int(p["id"]), p) for p in self.meta["pile"].get("small_particles", []))
+            except (AttributeError, KeyError, TypeError, ValueError) as e:
+                raise BallastError(f"{self.dir / 'scene.json'}: {key}: {_what(e)}") from None
+            self._pose_cache = poses
         return self._pose_cache
 
     @property
