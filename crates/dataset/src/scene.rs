@@ -338,7 +338,10 @@ fn render_view(
     let suffix = view.role.suffix();
     match view.role {
         ViewRole::Top | ViewRole::Frame(_) => {
-            let photos = crate::photo::photos_of(&plan.recipe, out.images.len());
+            let photos: Vec<_> = crate::photo::photos_of(&plan.recipe, out.images.len())
+                .iter()
+                .map(|p| p.for_view(view.role))
+                .collect();
             output::write_all_photo(
                 &out,
                 &view.camera,

@@ -80,3 +80,54 @@ fn photo_options_change_the_colour_images_only_and_repeat_exactly() {
         }
     }
 }
+
+/// Each camera-path frame is its own exposure: its sensor noise is drawn afresh, not the top
+/// view's pattern again (which a model could learn as fixed-pattern noise).
+#[test]
+fn every_frame_of_a_camera_path_gets_its_own_sensor_noise() {
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("photo_frames");
+    let _ = std::fs::remove_dir_all(&root);
+    let base = BASE.replace("resolution = 96", "resolution = 64").replace(
+        "lightings = [\"sun\", \"overcast\"]",
+        "lightings = [\"uniform\"]",
+    ) + "[render.trajectory]\nframes = 2\n";
+    let (plain, noisy) = (root.join("plain"), root.join("noisy"));
+    generate(&base, &plain);
+    generate(
+        &format!("{base}[photo]\nsensor_noise_e = [50.0, 50.0]\n"),
+        &noisy,
+    );
+    // The sign of (noisy - plain) per pixel and channel, where the noise moved it.
+    let residual = |name: &str| -> Vec<f64> {
+        let a = image::load_from_memory(&bytes(&plain, name))
+            .unwrap()
+            .to_rgb8();
+        let b = image::load_from_memory(&bytes(&noisy, name))
+            .unwrap()
+            .to_rgb8();
+        a.as_raw()
+            .iter()
+            .zip(b.as_raw())
+            .map(|(&x, &y)| (y as f64 - x as f64).signum())
+            .collect()
+    };
+    let corr = |a: &[f64], b: &[f64]| {
+        let n = a.len() as f64;
+        let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+        let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+        let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+        let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    };
+    let top = residual("rgb_uniform.png");
+    let f0 = residual("rgb_uniform_frame000.png");
+    let f1 = residual("rgb_uniform_frame001.png");
+    assert!(top.iter().filter(|&&s| s != 0.0).count() > top.len() / 2);
+    for (what, r) in [
+        ("top / frame 0", corr(&top, &f0)),
+        ("top / frame 1", corr(&top, &f1)),
+        ("frame 0 / frame 1", corr(&f0, &f1)),
+    ] {
+        assert!(r.abs() < 0.1, "{what}: noise sign correlation {r:.3}");
+    }
+}

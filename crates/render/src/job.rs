@@ -47,7 +47,8 @@ impl Views {
             _ => match s.strip_prefix("ring:").and_then(|n| n.parse::<u32>().ok()) {
                 Some(n) if (1..=MAX_RING_VIEWS).contains(&n) => Ok(Views::Ring(n)),
                 _ => Err(RenderError::InvalidSetting(format!(
-                    "camera '{s}': expected topdown, ortho or ring:N (1 <= N <= {MAX_RING_VIEWS})"
+                    "camera '{s}': expected topdown, ortho, ring:N (1 <= N <= {MAX_RING_VIEWS}) \
+                     or trajectory (a generated scene's camera path)"
                 ))),
             },
         }
@@ -305,7 +306,12 @@ pub fn run_job_with(
         before += share;
         let photos: Vec<Photo> = (0..out.images.len())
             .map(|i| {
-                let mut p = job.photos.get(i).cloned().unwrap_or_default();
+                let mut p = job
+                    .photos
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_default()
+                    .for_view(*role);
                 p.exposure_ev += job.exposure_ev;
                 p
             })

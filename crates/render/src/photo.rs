@@ -69,6 +69,21 @@ pub struct Photo {
 pub const MAX_EXPOSURE_EV: f32 = 8.0;
 
 impl Photo {
+    /// These options for the image of `role`: the same camera settings (one camera on one
+    /// pass), but the sensor noise of its own exposure. With one noise seed, every frame of a
+    /// camera path carried the top view's noise pattern pixel for pixel (sign correlation
+    /// 0.985), a fixed pattern a model can learn. The top view keeps the recorded seed.
+    pub fn for_view(&self, role: crate::camera::ViewRole) -> Photo {
+        let seed = match role {
+            crate::camera::ViewRole::Top => self.seed,
+            other => other.seed(self.seed),
+        };
+        Photo {
+            seed,
+            ..self.clone()
+        }
+    }
+
     /// Checks ranges; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         if !self.exposure_ev.is_finite() || self.exposure_ev.abs() > MAX_EXPOSURE_EV {
