@@ -640,6 +640,25 @@ fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("tiny.toml") && err.contains("line"), "{err}");
+    // A key that does nothing alone is said so (a shard that owns no scene: nothing is made).
+    let idle = dir.path().join("idle.toml");
+    let text = common::TINY.replace(
+        "spp = 2\n",
+        "spp = 2\nmin_spp = 4\ncamera = \"orthographic\"\n",
+    );
+    std::fs::write(
+        &idle,
+        format!("{text}\n[photo]\ndefocus_f_number = [2.0, 4.0]\n"),
+    )
+    .unwrap();
+    let o = generate(&idle, &dir.path().join("idle"), &["--shard", "5/6"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    for said in [
+        "warning: render.min_spp = 4 does nothing without render.noise_threshold",
+        "warning: photo.defocus_f_number does nothing through an orthographic camera",
+    ] {
+        assert!(o.status.success() && err.contains(said), "{err}");
+    }
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[pile]\nlayout = \"heap\"\n").unwrap();
     let err =

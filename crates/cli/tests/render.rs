@@ -191,6 +191,13 @@ fn bad_inputs_fail_with_one_clear_line() {
     };
     let e = run(&[scene.to_str().unwrap(), "--lighting", "sunny"]);
     assert!(e.contains("unknown lighting 'sunny'"), "{e}");
+    let e = run(&[scene.to_str().unwrap(), "--camera", "ring:0"]);
+    assert!(e.contains("ring:N (1 <= N <= 360) or trajectory"), "{e}");
+    let e = run(&[scene.to_str().unwrap(), "--min-spp", "4"]);
+    assert!(
+        e.contains("--min-spp 4 applies only with --noise-threshold"),
+        "{e}"
+    );
     let e = run(&[dir.path().join("missing.json").to_str().unwrap()]);
     assert!(e.contains("missing.json"), "{e}");
     let broken = dir.path().join("broken.json");

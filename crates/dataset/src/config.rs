@@ -79,6 +79,10 @@ pub const MAX_LIBRARY_SHAPES: usize = 100_000;
 pub const MAX_PILE_PARTICLES: usize = 1_000_000;
 /// Most lightings (images per view) of one scene.
 pub const MAX_LIGHTINGS: usize = 99;
+/// Samples every pixel takes before adaptive sampling may stop it, where `render.min_spp`
+/// (or `render --min-spp`) is left out.
+pub const DEFAULT_MIN_SPP: u32 = 16;
+
 /// Most samples a pixel (the paper renders 64; references for relMSE take a few thousand).
 pub const MAX_SPP: u32 = 65_536;
 /// Pixels a side of every rendered grid: the images, the oblique views, the heightmap.
@@ -393,7 +397,7 @@ impl Default for RenderSection {
 impl RenderSection {
     /// `min_spp`, or its default 16.
     pub fn adaptive_min_spp(&self) -> u32 {
-        self.min_spp.unwrap_or(16)
+        self.min_spp.unwrap_or(DEFAULT_MIN_SPP)
     }
 }
 
@@ -653,13 +657,19 @@ impl Config {
             ));
         }
         if let Some(t) = &r.trajectory {
-            t.validate().map_err(|e| {
-                bad(
-                    &format!("render.trajectory.{}", e.field),
-                    &e.value,
-                    &e.reason,
-                )
-            })?;
+            let container = p.container_m.unwrap_or_else(|| {
+                let c = p.layout.pile_layout().container();
+                [c.width, c.depth]
+            });
+            t.validate()
+                .and_then(|_| t.check_over(container))
+                .map_err(|e| {
+                    bad(
+                        &format!("render.trajectory.{}", e.field),
+                        &e.value,
+                        &e.reason,
+                    )
+                })?;
         }
         let a = &self.annotate;
         if a.oblique_views > ballast_render::job::MAX_RING_VIEWS {

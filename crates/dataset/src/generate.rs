@@ -732,6 +732,20 @@ pub fn generate(
     }) {
         progress.note(&format!("warning: render.noise_threshold: {why}"));
     }
+    if config.render.camera == ballast_render::camera::CameraKind::Orthographic
+        && config.photo.defocus_f_number.is_some()
+    {
+        progress.note(
+            "warning: photo.defocus_f_number does nothing through an orthographic camera \
+             (render.camera): it has no lens to focus",
+        );
+    }
+    if let (None, Some(n)) = (config.render.noise_threshold, config.render.min_spp) {
+        progress.note(&format!(
+            "warning: render.min_spp = {n} does nothing without render.noise_threshold: every \
+             pixel takes render.spp"
+        ));
+    }
     progress.planned(owned);
     let spg = config.scenes_per_gradation as u64;
     let run = run_scenes(&layout, &ids, shard, request.workers, |index, id, dir| {

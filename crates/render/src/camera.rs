@@ -516,13 +516,53 @@ impl Trajectory {
 
     /// The path's two ends on the floor plane over `container`.
     pub fn ends(&self, container: &Container) -> ([f64; 2], [f64; 2]) {
+        self.ends_over(container.size[1] as f64)
+    }
+
+    /// [`Trajectory::ends`] over a floor `depth_m` deep (its y side).
+    fn ends_over(&self, depth_m: f64) -> ([f64; 2], [f64; 2]) {
         if let (Some(a), Some(b)) = (self.start_m, self.end_m) {
             return (a, b);
         }
         let dir = self.direction_deg.unwrap_or(90.0).to_radians();
-        let len = self.length_m.unwrap_or(container.size[1] as f64 / 8.0);
+        let len = self.length_m.unwrap_or(depth_m / 8.0);
         let (dx, dy) = (0.5 * len * dir.cos(), 0.5 * len * dir.sin());
         ([-dx, -dy], [dx, dy])
+    }
+
+    /// Refuses a path that leaves a floor of `size_m` (x, y) metres centred on the origin:
+    /// past its edge a frame sees only empty floor and gets no annotation, and a path all
+    /// beside the sample gave a dataset of empty images without a word. The error names the
+    /// end that is off (`start_m` / `end_m`, or `length_m` for a path through the centre).
+    pub fn check_over(&self, size_m: [f64; 2]) -> std::result::Result<(), TrajectoryError> {
+        let (a, b) = self.ends_over(size_m[1]);
+        let over = |p: [f64; 2]| p[0].abs() <= 0.5 * size_m[0] && p[1].abs() <= 0.5 * size_m[1];
+        let through_centre = self.start_m.is_none();
+        for (field, p) in [("start_m", a), ("end_m", b)] {
+            if !over(p) {
+                let (field, value) = if through_centre {
+                    (
+                        "length_m",
+                        format!("{}", self.length_m.unwrap_or(size_m[1] / 8.0)),
+                    )
+                } else {
+                    (field, format!("[{}, {}]", p[0], p[1]))
+                };
+                return Err(TrajectoryError {
+                    field,
+                    value,
+                    reason: format!(
+                        "the path must stay over the {} x {} m sample (|x| <= {}, |y| <= {}): \
+                         past its edge a frame sees only the empty floor",
+                        size_m[0],
+                        size_m[1],
+                        0.5 * size_m[0],
+                        0.5 * size_m[1]
+                    ),
+                });
+            }
+        }
+        Ok(())
     }
 
     /// The frames' cameras: `top` (a top-down camera) moved to each point of the path.

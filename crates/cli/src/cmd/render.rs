@@ -74,9 +74,10 @@ pub struct Args {
     /// this (--spp is then the most a pixel takes; see ballast_render::Adaptive). Default: off.
     #[arg(long, value_name = "T", allow_negative_numbers = true)]
     pub noise_threshold: Option<f32>,
-    /// Samples every pixel takes before adaptive sampling may stop it.
-    #[arg(long, value_name = "N", default_value_t = 16)]
-    pub min_spp: u32,
+    /// Samples every pixel takes before adaptive sampling may stop it (default 16); only
+    /// with --noise-threshold.
+    #[arg(long, value_name = "N")]
+    pub min_spp: Option<u32>,
     /// Also write a denoised copy of each image, rgb_<lighting>_denoised.png; the raw images
     /// are written as always and keep their bytes.
     #[arg(long)]
@@ -149,16 +150,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--spp {}: must be 1..{most} samples a pixel",
         args.spp
     );
+    if args.noise_threshold.is_none() {
+        if let Some(n) = args.min_spp {
+            anyhow::bail!(
+                "--min-spp {n} applies only with --noise-threshold (adaptive sampling); \
+                 without it every pixel takes --spp"
+            );
+        }
+    }
+    let min_spp = args
+        .min_spp
+        .unwrap_or(ballast_dataset::config::DEFAULT_MIN_SPP);
     if let Some(t) = args.noise_threshold {
         if !(t > 0.0 && t.is_finite()) {
             anyhow::bail!("--noise-threshold {t} must be a positive number");
         }
-        if args.min_spp < 2 {
-            anyhow::bail!("--min-spp {} must be >= 2", args.min_spp);
+        if min_spp < 2 {
+            anyhow::bail!("--min-spp {min_spp} must be >= 2");
         }
         let adaptive = ballast_render::Adaptive {
             threshold: t,
-            min_spp: args.min_spp,
+            min_spp,
         };
         if let Some(why) = adaptive.inert_at(args.spp) {
             eprintln!("warning: --noise-threshold: {why}");
@@ -194,10 +206,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             max_depth: args.max_depth,
             ..PathSettings::default()
         },
-        adaptive: args.noise_threshold.map(|threshold| Adaptive {
-            threshold,
-            min_spp: args.min_spp,
-        }),
+        adaptive: args
+            .noise_threshold
+            .map(|threshold| Adaptive { threshold, min_spp }),
         textures: TextureFolders {
             rock: args.rock_textures.clone(),
             fines: args.fines_textures.clone(),
