@@ -192,11 +192,24 @@ def label_seeds(dataset, assets):
     return out
 
 
+# A TIFF-structured EXIF block holding one entry: orientation 6 (shown turned a quarter).
+EXIF_TIFF = b"MM\0*\0\0\0\x08\0\x01\x01\x12\0\x03\0\0\0\x01\0\x06\0\0\0\0\0\0"
+
+
 def photo_seeds(assets):
-    # photo input: the file itself; a PNG, Pillow's baseline and progressive JPEGs.
+    # photo input: the file itself; a PNG, Pillow's baseline and progressive JPEGs, and a
+    # JPEG (APP1) and a PNG (eXIf) that say they are shown turned.
     out = {"a.png": png(16, 12), "rgb.png": png(8, 8, rgb=True)}
     for name in ["a.png", "p.jpg", "p_prog.jpg"]:
         out["asset_" + name] = open(os.path.join(assets, name), "rb").read()
+    jpg = out["asset_p.jpg"]
+    app1 = b"Exif\0\0" + EXIF_TIFF
+    out["turned.jpg"] = jpg[:2] + b"\xff\xe1" + struct.pack(">H", len(app1) + 2) + app1 + jpg[2:]
+    p = png(8, 8)
+    after_ihdr = 8 + 4 + 4 + 13 + 4  # readers take eXIf before the image data
+    exif = struct.pack(">I", len(EXIF_TIFF)) + b"eXIf" + EXIF_TIFF
+    exif += struct.pack(">I", zlib.crc32(b"eXIf" + EXIF_TIFF) & 0xFFFFFFFF)
+    out["turned.png"] = p[:after_ihdr] + exif + p[after_ihdr:]
     return out
 
 

@@ -37,6 +37,16 @@ spec:
   completions: 4
   parallelism: 4
   backoffLimitPerIndex: 2
+  # Exit status 75: a scene was left to another live pod (a predecessor lingering on a lost
+  # node) and the rest is done; a replacement retries it without counting a failure, so a
+  # slow predecessor cannot use up the index's backoff limit and fail the Job.
+  podFailurePolicy:
+    rules:
+      - action: Ignore
+        onExitCodes:
+          containerName: generate
+          operator: In
+          values: [75]
   template:
     spec:
       restartPolicy: Never

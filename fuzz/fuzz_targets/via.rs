@@ -17,6 +17,7 @@ fuzz_target!(
         let opts = ViaOptions {
             category_attribute: (flags & 1 != 0).then(|| "type".to_string()),
             keep_polygons: flags & 2 != 0,
+            exif_as_stored: flags & 4 != 0,
         };
         let path = ballast_fuzz::put("via/project.json", project);
         let dir = ballast_fuzz::scratch().join("via");

@@ -67,7 +67,9 @@ enum Command {
 }
 
 /// Runs the command line `args` (the program name first) and returns the exit status: 0 on
-/// success, 1 after printing `error: ...` on stderr, clap's status for usage errors and help.
+/// success, 1 after printing `error: ...` on stderr, 75 (`EX_TEMPFAIL`) when `generate` left
+/// scenes to another live process ([`cmd::generate::ScenesBusy`]), clap's status for usage
+/// errors and help.
 pub fn run<I, T>(args: I) -> i32
 where
     I: IntoIterator<Item = T>,

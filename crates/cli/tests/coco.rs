@@ -232,9 +232,22 @@ fn via_bad_input_names_the_file_and_the_region_or_image() {
     std::fs::write(&sideways, v.to_string()).unwrap();
     let e = via_err(&sideways);
     assert!(
-        e.contains("b.jpg") && e.contains("EXIF orientation 6") && e.contains("auto-orient"),
+        e.contains("b.jpg") && e.contains("EXIF orientation 6") && e.contains("exiftran -ai"),
         "{e}"
     );
+    // ... unless its regions were drawn on it as stored.
+    run_ok(&[
+        "coco",
+        "from-via",
+        s(&sideways),
+        "--images",
+        s(&imgs),
+        "--exif-as-stored",
+        "--out",
+        s(&out),
+    ]);
+    let ds = Dataset::load(&out).unwrap();
+    assert_eq!((ds.images[1].width, ds.images[1].height), (50, 71));
     // An image cut short (an interrupted copy): its header gives a size, but it is refused.
     let whole = std::fs::read(imgs.join("b.png")).unwrap();
     std::fs::write(imgs.join("b.png"), &whole[..50]).unwrap();

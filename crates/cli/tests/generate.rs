@@ -648,7 +648,10 @@ fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     );
     std::fs::write(
         &idle,
-        format!("{text}\n[photo]\ndefocus_f_number = [2.0, 4.0]\n"),
+        format!(
+            "{text}\n[photo]\ndefocus_f_number = [2.0, 4.0]\n\
+             [render.trajectory]\nframes = 2\nstart_m = [0.0, 0.0]\nend_m = [5.0, 5.0]\n"
+        ),
     )
     .unwrap();
     let o = generate(&idle, &dir.path().join("idle"), &["--shard", "5/6"]);
@@ -656,6 +659,7 @@ fn bad_config_and_unwritable_output_fail_with_one_clear_line() {
     for said in [
         "warning: render.min_spp = 4 does nothing without render.noise_threshold",
         "warning: photo.defocus_f_number does nothing through an orthographic camera",
+        "warning: `render.trajectory.end_m` = [5, 5]: the path leaves the 0.3 x 0.3 m sample",
     ] {
         assert!(o.status.success() && err.contains(said), "{err}");
     }

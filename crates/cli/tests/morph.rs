@@ -133,6 +133,11 @@ fn open_non_manifold_and_empty_meshes_exit_non_zero_with_a_clear_error() {
         b"v 1e300 0 0\nv 0 1 0\nv 0 0 1\nv 0 0 0\nf 1 2 3\nf 1 4 2\nf 1 3 4\nf 2 4 3\n",
         "vertex 0 has a coordinate of 1e300",
     );
+    refused(
+        "inf.obj",
+        b"v inf 0 0\nv 0 1 0\nv 0 0 1\nv 0 0 0\nf 1 2 3\nf 1 4 2\nf 1 3 4\nf 2 4 3\n",
+        "vertex 0 has a non-finite coordinate",
+    );
     refused("empty.ply", b"", "empty");
     refused("empty.stl", b"", "empty");
     refused("notes.txt", b"hello", "unknown mesh format");

@@ -116,7 +116,8 @@ fn pile_writes_scene_meshes_grains_and_glb_identically_on_one_and_two_threads() 
     assert!(!m.triangles.is_empty());
     assert_eq!(std::fs::read_dir(a.join("meshes")).unwrap().count(), 400);
     // The meshes say they are in metres, so `morph` measures them without `--unit` and
-    // finds the particle's own size (its scale is its d_eq); `--unit mm` reports in mm.
+    // finds the particle's own size (its scale is its d_eq); `--unit mm` reports in mm, saying
+    // the file's own unit won.
     let p1 = doc.particles.iter().find(|p| p.id == 1).unwrap();
     for (flag, unit, per_m) in [(None, "m", 1.0), (Some("mm"), "mm", 1e3)] {
         let o = bin()
@@ -125,7 +126,10 @@ fn pile_writes_scene_meshes_grains_and_glb_identically_on_one_and_two_threads() 
             .arg(a.join("meshes/particle_00001.ply"))
             .output()
             .unwrap();
-        assert!(o.status.success() && o.stderr.is_empty(), "{o:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        let told =
+            flag.is_none() || err.contains("its header declares m: read in m, reported in mm");
+        assert!(o.status.success() && told, "{err}");
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v[0]["unit"], unit);
         let d_eq = v[0]["morphology"]["d_eq"].as_f64().unwrap();
@@ -214,7 +218,7 @@ fn bad_pile_input_fails_with_a_clear_message() {
     for (args, needle) in [
         (vec!["--density", "0"], "density"),
         (vec!["--density", "-5"], "density"),
-        (vec!["--density", "1e300"], "= 1e300: must be 500 to 10000"),
+        (vec!["--density", "1e300"], "= 1e300: must be 1 to 100000"),
         (vec!["--gradation", "nosuch"], "nosuch"),
         (vec!["--layout", "round"], "--layout 'round'"),
         (

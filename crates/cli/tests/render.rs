@@ -177,6 +177,19 @@ fn demo_scene_renders_from_a_ring_of_oblique_views() {
             && err.contains("min_spp 16"),
         "{err}"
     );
+    // --min-spp alone does nothing, and says so.
+    let o = bin()
+        .args(["render", scene.to_str().unwrap(), "--resolution", "8"])
+        .args(["--spp", "2", "--min-spp", "4", "--lighting", "shade"])
+        .arg("--out")
+        .arg(dir.path().join("alone"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.contains("warning: --min-spp 4 does nothing without"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -192,12 +205,8 @@ fn bad_inputs_fail_with_one_clear_line() {
     let e = run(&[scene.to_str().unwrap(), "--lighting", "sunny"]);
     assert!(e.contains("unknown lighting 'sunny'"), "{e}");
     let e = run(&[scene.to_str().unwrap(), "--camera", "ring:0"]);
-    assert!(e.contains("ring:N (1 <= N <= 360) or trajectory"), "{e}");
-    let e = run(&[scene.to_str().unwrap(), "--min-spp", "4"]);
-    assert!(
-        e.contains("--min-spp 4 applies only with --noise-threshold"),
-        "{e}"
-    );
+    assert!(e.contains("ring:N (1 <= N <= 360), or trajectory"), "{e}");
+
     let e = run(&[dir.path().join("missing.json").to_str().unwrap()]);
     assert!(e.contains("missing.json"), "{e}");
     let broken = dir.path().join("broken.json");

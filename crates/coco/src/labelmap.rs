@@ -104,7 +104,7 @@ pub const MAX_PIXELS_PER_FILE_BYTE: u64 = 4096;
 /// Most pixels in one label map: 16384 x 16384, the largest render. A map is held as 32-bit
 /// ids beside its decoded image, up to 8 bytes a pixel, so this bounds one map to 2 GB; a
 /// 60000 x 60000 map (a 3.5 MB file of mostly background) asked for 18 GB and aborted where
-/// memory was short. pycocotools would not take such an image either: tile it.
+/// memory was short: such a map is to be cut into tiles.
 pub const MAX_LABEL_PIXELS: u64 = 16384 * 16384;
 
 /// Refuses dimensions beyond [`MAX_LABEL_PIXELS`], or that the file is too small to hold (see

@@ -49,6 +49,15 @@ pub fn whole_size(path: &Path) -> Result<(u32, u32), crate::CocoError> {
         })
 }
 
+/// Whether `path` starts as a JPEG does (whatever its name says).
+pub fn is_jpeg(path: &Path) -> bool {
+    let mut magic = [0u8; 3];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok()
+        && magic == [0xFF, 0xD8, 0xFF]
+}
+
 /// The EXIF orientation of the photo at `path` (2-8), where it has one that changes how it is
 /// shown; `None` for 1 (as stored), for none, and for formats without one.
 pub fn turned(path: &Path) -> Option<u8> {

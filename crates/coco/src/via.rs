@@ -36,6 +36,9 @@ pub struct ViaOptions {
     pub category_attribute: Option<String>,
     /// Write the polygons as segmentation instead of compressed RLE.
     pub keep_polygons: bool,
+    /// Take photos with an EXIF orientation as stored (their sizes unturned), for regions
+    /// drawn on the stored pixels; otherwise such a photo is refused ([`crate::photo::turned`]).
+    pub exif_as_stored: bool,
 }
 
 /// The polygon `[x0, y0, x1, y1, ...]` of a circle or ellipse (see the module docs).
@@ -136,15 +139,22 @@ pub fn from_via(
             ));
         }
         let (w, h) = crate::photo::whole_size(&path)?;
-        if let Some(o) = crate::photo::turned(&path) {
+        if let Some(o) = crate::photo::turned(&path).filter(|_| !opts.exif_as_stored) {
+            let p = path.display();
+            let jpeg = crate::photo::is_jpeg(&path);
+            let turn = if jpeg {
+                format!("losslessly: `exiftran -ai {p}`; or `mogrify -auto-orient {p}`")
+            } else {
+                format!("`mogrify -auto-orient {p}`")
+            };
             return Err(CocoError::Image {
-                path: path.display().to_string(),
+                path: p.to_string(),
                 msg: format!(
                     "EXIF orientation {o}: a browser, and VIA in it, shows this photo turned, \
                      while PIL, pycocotools and torchvision read its pixels as stored, so the \
-                     regions would miss the stones. Turn its pixels to match (`mogrify \
-                     -auto-orient {filename}` or `exiftran -ai {filename}`), then check the \
-                     regions in VIA again"
+                     regions would miss the stones. Turn its pixels to match ({turn}) and \
+                     check the regions in VIA again, or pass --exif-as-stored if they were \
+                     drawn on it unturned"
                 ),
             });
         }

@@ -1,23 +1,46 @@
 //! Text of values shown in error messages.
 
-/// `s` with every decimal number longer than 20 characters written in shortest scientific
-/// form: Rust prints an `f64` of 1e300 as 301 digits and 1e-300 as 302, which buries the rest
-/// of a one-line error. A number of ordinary length is left exactly as it was written.
+/// `s` with every stand-alone decimal number longer than 20 characters written in shortest
+/// scientific form: Rust prints an `f64` of 1e300 as 301 digits and 1e-300 as 302, which
+/// buries the rest of a one-line error. A number of ordinary length is left as it was
+/// written, and so is a digit run inside a word or name (`site_20240612083015123456789`,
+/// `w123...`): only runs with no letter, digit or `_` on either side are rewritten.
 pub fn compact_numbers(s: &str) -> String {
     const LONG: usize = 20;
+    let word = |c: char| c.is_alphanumeric() || c == '_';
     let mut out = String::with_capacity(s.len().min(256));
+    let mut prev: Option<char> = None;
     let mut rest = s;
     while let Some(start) = rest.find(|c: char| c.is_ascii_digit()) {
         let (before, from) = rest.split_at(start);
         out.push_str(before);
-        let len = from
-            .find(|c: char| !(c.is_ascii_digit() || c == '.'))
-            .unwrap_or(from.len());
+        prev = before.chars().next_back().or(prev);
+        // The run: digits with at most one '.' between digits.
+        let mut len = 0;
+        let mut dot = false;
+        let bytes = from.as_bytes();
+        while let Some(&b) = bytes.get(len) {
+            let more = match b {
+                b'0'..=b'9' => true,
+                b'.' if !dot && bytes.get(len + 1).is_some_and(u8::is_ascii_digit) => {
+                    dot = true;
+                    true
+                }
+                _ => false,
+            };
+            if !more {
+                break;
+            }
+            len += 1;
+        }
         let (number, after) = from.split_at(len);
+        let alone =
+            !prev.is_some_and(|c| word(c) || c == '.') && !after.chars().next().is_some_and(word);
         match number.parse::<f64>() {
-            Ok(x) if number.len() > LONG => out.push_str(&format!("{x:e}")),
+            Ok(x) if alone && number.len() > LONG => out.push_str(&format!("{x:e}")),
             _ => out.push_str(number),
         }
+        prev = number.chars().next_back();
         rest = after;
     }
     out.push_str(rest);
@@ -29,9 +52,14 @@ mod tests {
     use super::compact_numbers;
 
     #[test]
-    fn only_long_numbers_are_rewritten() {
+    fn only_long_stand_alone_numbers_are_rewritten() {
         let big = format!("[{}, {}]", 1e300, -2.5e-300);
         assert_eq!(compact_numbers(&big), "[1e300, -2.5e-300]");
+        assert_eq!(
+            compact_numbers(&format!("sieve size {} mm.", 1e30)),
+            "sieve size 1e30 mm."
+        );
+        assert_eq!(compact_numbers(&format!("size {}.", 1e30)), "size 1e30.");
         for same in [
             "[0.3, 5]",
             "spp 65536",
@@ -39,6 +67,9 @@ mod tests {
             "1.2.3",
             "",
             "s00001-fi39",
+            "gradation 'site_20240612083015123456789'",
+            "\"w123456789012345678901234\"",
+            "v2.123456789012345678901234",
         ] {
             assert_eq!(compact_numbers(same), same);
         }

@@ -50,11 +50,13 @@ pub struct UnknownUnit(pub String);
 impl FromStr for Unit {
     type Err = UnknownUnit;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
+        // Symbols, and names singular or plural in either spelling, as other tools' mesh
+        // headers write them (`Units: millimeters`).
         match s.trim().to_ascii_lowercase().as_str() {
-            "mm" => Ok(Unit::Mm),
-            "cm" => Ok(Unit::Cm),
-            "m" => Ok(Unit::M),
-            "in" | "inch" => Ok(Unit::In),
+            "mm" | "millimetre" | "millimetres" | "millimeter" | "millimeters" => Ok(Unit::Mm),
+            "cm" | "centimetre" | "centimetres" | "centimeter" | "centimeters" => Ok(Unit::Cm),
+            "m" | "metre" | "metres" | "meter" | "meters" => Ok(Unit::M),
+            "in" | "inch" | "inches" => Ok(Unit::In),
             other => Err(UnknownUnit(other.to_string())),
         }
     }

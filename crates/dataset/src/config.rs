@@ -467,6 +467,14 @@ impl Default for OutputsSection {
 }
 
 impl Config {
+    /// The container's floor, `[x, y]` metres: `pile.container_m`, or the layout's own.
+    pub fn container_m(&self) -> [f64; 2] {
+        self.pile.container_m.unwrap_or_else(|| {
+            let c = self.pile.layout.pile_layout().container();
+            [c.width, c.depth]
+        })
+    }
+
     /// Reads and validates a config file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let file = path.display().to_string();
@@ -657,19 +665,13 @@ impl Config {
             ));
         }
         if let Some(t) = &r.trajectory {
-            let container = p.container_m.unwrap_or_else(|| {
-                let c = p.layout.pile_layout().container();
-                [c.width, c.depth]
-            });
-            t.validate()
-                .and_then(|_| t.check_over(container))
-                .map_err(|e| {
-                    bad(
-                        &format!("render.trajectory.{}", e.field),
-                        &e.value,
-                        &e.reason,
-                    )
-                })?;
+            t.validate().map_err(|e| {
+                bad(
+                    &format!("render.trajectory.{}", e.field),
+                    &e.value,
+                    &e.reason,
+                )
+            })?;
         }
         let a = &self.annotate;
         if a.oblique_views > ballast_render::job::MAX_RING_VIEWS {
@@ -878,7 +880,7 @@ mod tests {
         for (text, shown) in [
             (
                 "[pile]\ndensity_kg_m3 = 1e300\n",
-                "= 1e300: must be 500 to 10000",
+                "= 1e300: must be 1 to 100000",
             ),
             (
                 "[pile]\ncontainer_m = [-1e300, 0.3]\n",

@@ -740,6 +740,19 @@ pub fn generate(
              (render.camera): it has no lens to focus",
         );
     }
+    // A warning, not a refusal: frames of bare floor can be wanted (negatives), and a
+    // dataset pinned with such a path must still resume and finalize.
+    if let Some(Err(e)) = config
+        .render
+        .trajectory
+        .as_ref()
+        .map(|t| t.check_over(config.container_m()))
+    {
+        progress.note(&format!(
+            "warning: `render.trajectory.{}` = {}: {}; such frames get no annotation",
+            e.field, e.value, e.reason
+        ));
+    }
     if let (None, Some(n)) = (config.render.noise_threshold, config.render.min_spp) {
         progress.note(&format!(
             "warning: render.min_spp = {n} does nothing without render.noise_threshold: every \
@@ -785,7 +798,7 @@ pub fn generate(
     }
     if ids.iter().all(|id| layout.is_complete(id)) {
         report.table = Some(finish(&layout, &ids, &config)?);
-    } else {
+    } else if report.busy.is_empty() {
         progress.note(
             "other shards' scenes are still missing; run `generate --finalize` when all are done",
         );

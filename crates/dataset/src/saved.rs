@@ -267,6 +267,9 @@ pub fn views_for(saved: Option<&SavedScene>, camera: &str) -> Result<Views, Stri
             "camera 'trajectory': only a generated scene whose config has a [render.trajectory] has a camera path"
                 .into(),
         ),
-        (c, _) => Views::parse(c).map_err(|e| e.to_string()),
+        // A generated scene also has its camera path.
+        (c, _) => Views::parse(c).map_err(|e| {
+            format!("{e}, or trajectory (a generated scene's camera path)")
+        }),
     }
 }

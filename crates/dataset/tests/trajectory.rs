@@ -288,17 +288,6 @@ fn a_bad_trajectory_field_is_named_with_its_value() {
             "render.trajectory.length_m",
             "1000000000",
         ),
-        // Off the default 0.5 m dense sample: the frames would see only empty floor.
-        (
-            "frames = 2\nstart_m = [0.0, 0.0]\nend_m = [5.0, 5.0]",
-            "render.trajectory.end_m",
-            "[5, 5]: the path must stay over the 0.5 x 0.5 m sample",
-        ),
-        (
-            "frames = 2\ndirection_deg = 0.0\nlength_m = 0.6",
-            "render.trajectory.length_m",
-            "0.6: the path must stay over",
-        ),
     ] {
         let e = Config::parse(&format!("[render.trajectory]\n{line}\n"), "t.toml")
             .unwrap_err()

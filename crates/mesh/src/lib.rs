@@ -108,7 +108,8 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> MeshError + '_ {
 }
 
 /// Parses `path` (format by extension) and scales coordinates from `unit` to metres. No repair:
-/// the mesh is as stored. An empty file is refused here.
+/// the mesh is as stored. An empty file is refused here, and so is a finite coordinate
+/// beyond [`validate::MAX_COORDINATE`] as written ([`Problem::TooFar`]).
 pub fn read(path: &Path, unit: Unit) -> Result<TriMesh, MeshError> {
     let format = Format::of(path)?;
     let bytes = std::fs::read(path).map_err(io_err(path))?;
@@ -132,14 +133,10 @@ pub fn read(path: &Path, unit: Unit) -> Result<TriMesh, MeshError> {
         Format::Stl => stl::parse(&bytes).map_err(parse("STL"))?,
     };
     // Checked as written, before the unit's scale: the message shows the file's own number.
-    if let Some((vertex, value)) = mesh.vertices.iter().enumerate().find_map(|(i, p)| {
-        p.iter()
-            .find(|x| x.abs() > validate::MAX_COORDINATE)
-            .map(|&x| (i, x))
-    }) {
+    if let Some(problem) = validate::too_far(&mesh.vertices) {
         return Err(MeshError::Invalid {
             path: path.display().to_string(),
-            problem: Problem::TooFar { vertex, value },
+            problem,
         });
     }
     let s = unit.metres();
@@ -204,10 +201,10 @@ const HEAD_BYTES: u64 = 64 * 1024;
 
 /// The unit `path` says its coordinates are in, if it says: a PLY header's `comment unit m`,
 /// or an OBJ comment line `# unit m` among those before its first statement, as [`write`]
-/// records them (`units` and a colon are accepted too, and the unit spelled out: `mm`,
-/// `millimetres`, `cm`, `m`, `meters`, `in`, `inches`). `Ok(None)` where none is declared,
-/// always for STL, which has no such place. A declared unit this does not know is an error
-/// naming it, so a file is never read at a scale its header contradicts.
+/// records them (`units` and a colon are accepted too, and the unit spelled out as
+/// [`Unit`]'s parser takes it: `millimetres`, `meters`, `inches`). `Ok(None)` where none is
+/// declared, always for STL, which has no such place, and where the word is no unit this
+/// knows (`comment Units: arbitrary`): the caller's unit applies then, as to any file.
 ///
 /// Readers take the unit as an argument ([`read`]); the commands that read a user's meshes
 /// (`morph`, `shapes import`) ask this first and fall back to their `--unit`.
@@ -234,35 +231,17 @@ pub fn declared_unit(path: &Path) -> Result<Option<Unit>, MeshError> {
             .filter_map(|l| l.strip_prefix('#'))
             .collect(),
     };
-    for c in comments {
+    Ok(comments.into_iter().find_map(|c| {
         let words: Vec<&str> = c.split_whitespace().collect();
         let [key, value] = words.as_slice() else {
-            continue;
+            return None;
         };
         let key = key.trim_end_matches(':').to_ascii_lowercase();
         if key != UNIT_WORD && key != "units" {
-            continue;
+            return None;
         }
-        return unit_named(value).map(Some).ok_or_else(|| MeshError::Parse {
-            path: path.display().to_string(),
-            format: if format == Format::Ply { "PLY" } else { "OBJ" },
-            msg: format!("the header declares the unit '{value}', which is none of mm, cm, m, in"),
-        });
-    }
-    Ok(None)
-}
-
-/// A unit by its symbol or its name, singular or plural, British or American spelling.
-fn unit_named(word: &str) -> Option<Unit> {
-    let w = word.to_ascii_lowercase();
-    let w = w.trim_end_matches('.');
-    Some(match w {
-        "mm" | "millimetre" | "millimetres" | "millimeter" | "millimeters" => Unit::Mm,
-        "cm" | "centimetre" | "centimetres" | "centimeter" | "centimeters" => Unit::Cm,
-        "m" | "metre" | "metres" | "meter" | "meters" => Unit::M,
-        "in" | "inch" | "inches" => Unit::In,
-        _ => return None,
-    })
+        value.trim_end_matches('.').parse::<Unit>().ok()
+    }))
 }
 
 pub(crate) use vec3::{cross, dot, norm, sub};

@@ -68,6 +68,16 @@ pub enum Problem {
 /// triangles degenerate", which sent its user looking for the wrong fault.
 pub const MAX_COORDINATE: f64 = 1e12;
 
+/// [`Problem::TooFar`] for the first finite coordinate beyond [`MAX_COORDINATE`], if any
+/// (a non-finite one is [`Problem::NonFinite`]'s).
+pub fn too_far(vertices: &[[f64; 3]]) -> Option<Problem> {
+    vertices.iter().enumerate().find_map(|(vertex, p)| {
+        p.iter()
+            .find(|x| x.is_finite() && x.abs() > MAX_COORDINATE)
+            .map(|&value| Problem::TooFar { vertex, value })
+    })
+}
+
 /// What [`repair`] changed.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RepairReport {
@@ -115,10 +125,8 @@ pub fn repair(mesh: &TriMesh) -> Result<(TriMesh, RepairReport), Problem> {
     {
         return Err(Problem::NonFinite(i));
     }
-    for (vertex, p) in mesh.vertices.iter().enumerate() {
-        if let Some(&value) = p.iter().find(|x| x.abs() > MAX_COORDINATE) {
-            return Err(Problem::TooFar { vertex, value });
-        }
+    if let Some(far) = too_far(&mesh.vertices) {
+        return Err(far);
     }
     let n = mesh.vertices.len();
     for (t, tri) in mesh.triangles.iter().enumerate() {

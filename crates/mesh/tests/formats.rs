@@ -257,8 +257,10 @@ fn declared_units_round_trip_and_foreign_spellings_are_read() {
         write(&p, &tetra(), Some(Unit::Cm)).unwrap();
         let want = (!name.ends_with("stl")).then_some(Unit::Cm);
         assert_eq!(declared_unit(&p).unwrap(), want, "{name}");
-        // The declaration changes no coordinate.
-        assert_eq!(read(&p, Unit::M).unwrap().vertices.len(), 4);
+        // The declaration changes no coordinate (STL rounds them to f32 anyway).
+        if !name.ends_with("stl") {
+            assert_eq!(read(&p, Unit::M).unwrap(), tetra(), "{name}");
+        }
         write(&p, &tetra(), None).unwrap();
         assert_eq!(declared_unit(&p).unwrap(), None, "{name}");
     }
@@ -278,9 +280,9 @@ fn declared_units_round_trip_and_foreign_spellings_are_read() {
         let p = tmp(dir.path(), "c.ply", ply(comment).as_bytes());
         assert_eq!(declared_unit(&p).unwrap(), want, "{comment}");
     }
+    // A word that is no unit declares nothing: the caller's unit applies.
     let p = tmp(dir.path(), "c.ply", ply("unit furlongs").as_bytes());
-    let e = declared_unit(&p).unwrap_err().to_string();
-    assert!(e.contains("c.ply") && e.contains("'furlongs'"), "{e}");
+    assert_eq!(declared_unit(&p).unwrap(), None);
     let p = tmp(
         dir.path(),
         "late.obj",

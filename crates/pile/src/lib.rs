@@ -262,13 +262,13 @@ pub const MAX_CONTAINER_M: f64 = 5.0;
 pub const CONTAINER_LIMIT: &str =
     "must be at most 5 m: the fines grid of 2 mm cells would not fit in memory";
 
-/// Rock densities a pile takes, kg/m^3. Ballast rock and slag are 2,400-3,600; outside a
-/// generous margin a typo (26500, or 1e300, whose masses overflowed into `null` in
-/// scene.json) would settle nonsense.
-pub const DENSITY_KG_M3: std::ops::RangeInclusive<f64> = 500.0..=10_000.0;
+/// Rock densities a pile takes, kg/m^3: ballast rock and slag are 2,400-3,600, and these
+/// bounds are far outside them, so no config that ever worked is refused; 1e300 was taken,
+/// its masses overflowed and the scene.json it wrote (`null` masses) could not be read back.
+pub const DENSITY_KG_M3: std::ops::RangeInclusive<f64> = 1.0..=100_000.0;
 
 /// Why [`DENSITY_KG_M3`] bounds the density, for error messages.
-pub const DENSITY_LIMIT: &str = "must be 500 to 10000 kg/m^3 (ballast rock is 2400-3600)";
+pub const DENSITY_LIMIT: &str = "must be 1 to 100000 kg/m^3 (ballast rock is 2400-3600)";
 
 /// Settings of the pile stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -341,8 +341,11 @@ fn pose_mesh<'py>(
 ) -> PyResult<MeshArrays<'py>> {
     let p = match serde_json::from_str::<ballast_dataset::document::ParticleRecord>(particle_json) {
         Ok(record) => record.particle(),
-        Err(e) => serde_json::from_str::<ballast_pile::Particle>(particle_json)
-            .map_err(|_| err(format!("particle record: {e}")))?,
+        Err(e) => serde_json::from_str::<ballast_pile::Particle>(particle_json).map_err(|e2| {
+            err(format!(
+                "particle record: {e} (as one of particles); {e2} (as one of pile.small_particles)"
+            ))
+        })?,
     };
     let mut m = py
         .detach(|| ballast_mesh::read(&path, ballast_core::Unit::M))

@@ -530,39 +530,44 @@ impl Trajectory {
         ([-dx, -dy], [dx, dy])
     }
 
-    /// Refuses a path that leaves a floor of `size_m` (x, y) metres centred on the origin:
+    /// Whether the path stays over a floor of `size_m` (x, y) metres centred on the origin:
     /// past its edge a frame sees only empty floor and gets no annotation, and a path all
     /// beside the sample gave a dataset of empty images without a word. The error names the
-    /// end that is off (`start_m` / `end_m`, or `length_m` for a path through the centre).
+    /// end that is off (`start_m` / `end_m`), or for a path through the centre its length
+    /// and direction, given or default.
     pub fn check_over(&self, size_m: [f64; 2]) -> std::result::Result<(), TrajectoryError> {
         let (a, b) = self.ends_over(size_m[1]);
         let over = |p: [f64; 2]| p[0].abs() <= 0.5 * size_m[0] && p[1].abs() <= 0.5 * size_m[1];
-        let through_centre = self.start_m.is_none();
-        for (field, p) in [("start_m", a), ("end_m", b)] {
-            if !over(p) {
-                let (field, value) = if through_centre {
-                    (
-                        "length_m",
-                        format!("{}", self.length_m.unwrap_or(size_m[1] / 8.0)),
-                    )
-                } else {
-                    (field, format!("[{}, {}]", p[0], p[1]))
-                };
-                return Err(TrajectoryError {
-                    field,
-                    value,
-                    reason: format!(
-                        "the path must stay over the {} x {} m sample (|x| <= {}, |y| <= {}): \
-                         past its edge a frame sees only the empty floor",
-                        size_m[0],
-                        size_m[1],
-                        0.5 * size_m[0],
-                        0.5 * size_m[1]
-                    ),
-                });
-            }
-        }
-        Ok(())
+        let Some((field, p)) = [("start_m", a), ("end_m", b)]
+            .into_iter()
+            .find(|(_, p)| !over(*p))
+        else {
+            return Ok(());
+        };
+        let (field, value) = if self.start_m.is_none() {
+            (
+                "length_m",
+                format!(
+                    "{} (direction_deg {})",
+                    self.length_m.unwrap_or(size_m[1] / 8.0),
+                    self.direction_deg.unwrap_or(90.0)
+                ),
+            )
+        } else {
+            (field, format!("[{}, {}]", p[0], p[1]))
+        };
+        Err(TrajectoryError {
+            field,
+            value,
+            reason: format!(
+                "the path leaves the {} x {} m sample (|x| <= {}, |y| <= {}): past its edge a \
+                 frame sees only the empty floor",
+                size_m[0],
+                size_m[1],
+                0.5 * size_m[0],
+                0.5 * size_m[1]
+            ),
+        })
     }
 
     /// The frames' cameras: `top` (a top-down camera) moved to each point of the path.
@@ -593,6 +598,25 @@ impl Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_off_the_sample_is_told_by_its_end() {
+        let over = |t: &str| {
+            let path: Trajectory = serde_json::from_str(&format!("{{\"frames\": 2 {t}}}")).unwrap();
+            path.check_over([0.3, 0.5])
+        };
+        assert_eq!(
+            over(r#", "start_m": [-0.1, 0.2], "end_m": [0.15, -0.25]"#),
+            Ok(())
+        );
+        let e = over(r#", "start_m": [0.0, 0.0], "end_m": [0.2, 0.0]"#).unwrap_err();
+        assert_eq!((e.field, e.value.as_str()), ("end_m", "[0.2, 0]"));
+        // Through the centre: the default length (1/8 of y) fits; a longer one along x not.
+        assert_eq!(over(""), Ok(()));
+        let e = over(r#", "direction_deg": 0.0, "length_m": 0.4"#).unwrap_err();
+        assert_eq!(e.field, "length_m");
+        assert!(e.value.contains("0.4 (direction_deg 0)") && e.reason.contains("0.3 x 0.5 m"));
+    }
 
     #[test]
     fn top_down_pinhole_sees_container_corners_at_image_corners() {

@@ -47,8 +47,7 @@ impl Views {
             _ => match s.strip_prefix("ring:").and_then(|n| n.parse::<u32>().ok()) {
                 Some(n) if (1..=MAX_RING_VIEWS).contains(&n) => Ok(Views::Ring(n)),
                 _ => Err(RenderError::InvalidSetting(format!(
-                    "camera '{s}': expected topdown, ortho, ring:N (1 <= N <= {MAX_RING_VIEWS}) \
-                     or trajectory (a generated scene's camera path)"
+                    "camera '{s}': expected topdown, ortho or ring:N (1 <= N <= {MAX_RING_VIEWS})"
                 ))),
             },
         }

@@ -31,6 +31,12 @@ enum Action {
         /// Write polygons as segmentation instead of compressed RLE.
         #[arg(long)]
         keep_polygons: bool,
+        /// Take photos with an EXIF orientation as stored, for regions drawn on them unturned.
+        /// Without it such a photo is refused: VIA in a browser shows it, and so it is
+        /// annotated, turned, while PIL and pycocotools read it as stored. A PNG or JPEG cut
+        /// short is refused either way.
+        #[arg(long)]
+        exif_as_stored: bool,
         /// Output COCO file.
         #[arg(long)]
         out: PathBuf,
@@ -171,12 +177,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             images,
             category_attribute,
             keep_polygons,
+            exif_as_stored,
             out,
         } => {
             check_out(&out, &[&project])?;
             let opts = ViaOptions {
                 category_attribute,
                 keep_polygons,
+                exif_as_stored,
             };
             let import = from_via(&project, &images, &dir_of(&out), &opts)
                 .context("converting VIA project")?;

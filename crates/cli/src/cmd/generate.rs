@@ -216,12 +216,18 @@ impl ScenesBusy {
 
 impl std::fmt::Display for ScenesBusy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The list is in the note above; the first few say which.
+        let shown: Vec<&str> = self.0.iter().take(3).map(String::as_str).collect();
+        let more = match self.0.len().saturating_sub(shown.len()) {
+            0 => String::new(),
+            n => format!(" and {n} more"),
+        };
         write!(
             f,
-            "{} scene(s) left to another live process that is generating them ({}); the rest \
-             is done: run this again once that process has ended",
+            "{} scene(s) left to another live process that is generating them ({}{more}); \
+             the rest is done: run this again once that process has ended",
             self.0.len(),
-            self.0.join(", ")
+            shown.join(", ")
         )
     }
 }

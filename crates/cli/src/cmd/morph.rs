@@ -38,9 +38,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::with_capacity(args.files.len());
     let mut report_unit = args.unit;
     for f in &args.files {
-        let unit = ballast_mesh::declared_unit(f)?
-            .or(args.unit)
-            .unwrap_or(Unit::Mm);
+        let declared = ballast_mesh::declared_unit(f)?;
+        if let (Some(d), Some(u)) = (declared, args.unit) {
+            if d != u {
+                eprintln!(
+                    "warning: {}: its header declares {d}: read in {d}, reported in {u}",
+                    f.display()
+                );
+            }
+        }
+        let unit = declared.or(args.unit).unwrap_or(Unit::Mm);
         let u = *report_unit.get_or_insert(unit);
         let mesh = ballast_mesh::load(f, unit)?;
         let m = Morphology::of(&mesh).with_context(|| format!("{}: morphology", f.display()))?;

@@ -150,13 +150,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--spp {}: must be 1..{most} samples a pixel",
         args.spp
     );
-    if args.noise_threshold.is_none() {
-        if let Some(n) = args.min_spp {
-            anyhow::bail!(
-                "--min-spp {n} applies only with --noise-threshold (adaptive sampling); \
-                 without it every pixel takes --spp"
-            );
-        }
+    if let (None, Some(n)) = (args.noise_threshold, args.min_spp) {
+        eprintln!(
+            "warning: --min-spp {n} does nothing without --noise-threshold (adaptive \
+             sampling): every pixel takes --spp"
+        );
     }
     let min_spp = args
         .min_spp

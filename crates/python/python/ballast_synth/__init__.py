@@ -70,8 +70,9 @@ def generate(
     on disk, with the dataset's own ``config.toml`` (a config or override given must match it).
 
     Returns the run report: the scene ids generated, skipped (already complete) and busy
-    (another process is on them), the per-gradation table once the dataset is finalized, and
-    the seconds taken. Raises :class:`BallastError` with the CLI's message on bad input; the
+    (another live process is on them: not done, so a scheduled task should check ``busy`` and
+    fail, as the command line does with exit status 75), the per-gradation table once the
+    dataset is finalized, and the seconds taken. Raises :class:`BallastError` with the CLI's message on bad input; the
     scenes completed before a failure stay on disk and a re-run resumes.
     """
     # Checked here so a bad count is a BallastError naming its keyword, not a conversion's
