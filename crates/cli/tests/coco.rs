@@ -42,14 +42,19 @@ fn write_png(path: &Path, w: u32, h: u32) {
         .unwrap();
 }
 
-/// A `w` x `h` JPEG as a phone stores a photo taken sideways: EXIF orientation 6 (shown
-/// turned a quarter clockwise).
-fn sideways_jpeg(w: u32, h: u32) -> Vec<u8> {
+/// A black `w` x `h` JPEG.
+fn jpeg(w: u32, h: u32) -> Vec<u8> {
     let mut jpg = std::io::Cursor::new(Vec::new());
     image::RgbImage::new(w, h)
         .write_to(&mut jpg, image::ImageFormat::Jpeg)
         .unwrap();
-    let jpg = jpg.into_inner();
+    jpg.into_inner()
+}
+
+/// A `w` x `h` JPEG as a phone stores a photo taken sideways: EXIF orientation 6 (shown
+/// turned a quarter clockwise).
+fn sideways_jpeg(w: u32, h: u32) -> Vec<u8> {
+    let jpg = jpeg(w, h);
     let app1: &[u8] = b"Exif\0\0MM\0*\0\0\0\x08\0\x01\x01\x12\0\x03\0\0\0\x01\0\x06\0\0\0\0\0\0";
     let mut out = jpg[..2].to_vec();
     out.extend_from_slice(&[0xFF, 0xE1, 0, app1.len() as u8 + 2]);
@@ -892,8 +897,8 @@ fn from_masks_leaves_ignored_values_out_and_names_a_broken_map_once() {
     image::RgbImage::new(w + 1, h)
         .save(photos.join("a.JPG"))
         .unwrap();
-    let refused = |what: &str| {
-        let e = run_err(&[
+    let refusal = || {
+        run_err(&[
             "coco",
             "from-masks",
             s(&maps),
@@ -901,7 +906,10 @@ fn from_masks_leaves_ignored_values_out_and_names_a_broken_map_once() {
             s(&photos),
             "--out",
             s(&out),
-        ]);
+        ])
+    };
+    let refused = |what: &str| {
+        let e = refusal();
         assert!(
             e.contains(s(&maps.join("a.png"))) && e.contains(what),
             "{e}"
@@ -912,21 +920,9 @@ fn from_masks_leaves_ignored_values_out_and_names_a_broken_map_once() {
     std::fs::write(photos.join("a.JPG"), sideways_jpeg(h, w)).unwrap();
     refused("is 30 x 40 as stored; its EXIF orientation 6 shows it turned to 40 x 30");
     // A photo cut short: refused, naming it.
-    let mut jpg = std::io::Cursor::new(Vec::new());
-    image::RgbImage::new(w, h)
-        .write_to(&mut jpg, image::ImageFormat::Jpeg)
-        .unwrap();
-    let jpg = jpg.into_inner();
+    let jpg = jpeg(w, h);
     std::fs::write(photos.join("a.JPG"), &jpg[..jpg.len() - 2]).unwrap();
-    let e = run_err(&[
-        "coco",
-        "from-masks",
-        s(&maps),
-        "--images",
-        s(&photos),
-        "--out",
-        s(&out),
-    ]);
+    let e = refusal();
     assert!(e.contains("a.JPG") && e.contains("cut short"), "{e}");
     image::RgbImage::new(w, h)
         .save(photos.join("a.JPG"))

@@ -14,6 +14,8 @@ use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
 const PNG_MAGIC: &[u8; 8] = b"\x89PNG\r\n\x1a\n";
+/// A JPEG's start-of-image marker and the first byte of the next marker.
+const JPEG_MAGIC: [u8; 3] = [0xFF, 0xD8, 0xFF];
 
 /// `Err` with the reason where `path` is a PNG or JPEG that ends before its end marker: a PNG
 /// without its `IEND` chunk (chunks are walked by their lengths), a JPEG whose data has no
@@ -30,7 +32,7 @@ pub fn check_whole(path: &Path) -> Result<(), String> {
     f.seek(SeekFrom::Start(0)).map_err(|e| e.to_string())?;
     if &magic == PNG_MAGIC {
         png_whole(f, len)
-    } else if magic.starts_with(&[0xFF, 0xD8, 0xFF]) {
+    } else if magic.starts_with(&JPEG_MAGIC) {
         jpeg_whole(BufReader::new(f))
     } else {
         Ok(())
@@ -55,7 +57,7 @@ pub fn is_jpeg(path: &Path) -> bool {
     std::fs::File::open(path)
         .and_then(|mut f| f.read_exact(&mut magic))
         .is_ok()
-        && magic == [0xFF, 0xD8, 0xFF]
+        && magic == JPEG_MAGIC
 }
 
 /// The EXIF orientation of the photo at `path` (2-8), where it has one that changes how it is

@@ -9,12 +9,10 @@ pub fn compact_numbers(s: &str) -> String {
     const LONG: usize = 20;
     let word = |c: char| c.is_alphanumeric() || c == '_';
     let mut out = String::with_capacity(s.len().min(256));
-    let mut prev: Option<char> = None;
     let mut rest = s;
     while let Some(start) = rest.find(|c: char| c.is_ascii_digit()) {
         let (before, from) = rest.split_at(start);
         out.push_str(before);
-        prev = before.chars().next_back().or(prev);
         // The run: digits with at most one '.' between digits.
         let mut len = 0;
         let mut dot = false;
@@ -34,13 +32,13 @@ pub fn compact_numbers(s: &str) -> String {
             len += 1;
         }
         let (number, after) = from.split_at(len);
-        let alone =
-            !prev.is_some_and(|c| word(c) || c == '.') && !after.chars().next().is_some_and(word);
+        // What precedes the run is what has been written so far.
+        let alone = !out.chars().next_back().is_some_and(|c| word(c) || c == '.')
+            && !after.chars().next().is_some_and(word);
         match number.parse::<f64>() {
             Ok(x) if alone && number.len() > LONG => out.push_str(&format!("{x:e}")),
             _ => out.push_str(number),
         }
-        prev = number.chars().next_back();
         rest = after;
     }
     out.push_str(rest);

@@ -152,6 +152,14 @@ pub fn load(path: &Path, unit: Unit) -> Result<TriMesh, MeshError> {
     load_with_report(path, unit).map(|(m, _)| m)
 }
 
+/// [`load`] in the unit `path` declares ([`declared_unit`]), else in `fallback`; also
+/// returns the unit it was read in. What `morph`, `shapes import` and Python's `morph` read a
+/// user's meshes with.
+pub fn load_in_declared_unit(path: &Path, fallback: Unit) -> Result<(TriMesh, Unit), MeshError> {
+    let unit = declared_unit(path)?.unwrap_or(fallback);
+    Ok((load(path, unit)?, unit))
+}
+
 /// [`load`], also returning what the repair changed.
 pub fn load_with_report(path: &Path, unit: Unit) -> Result<(TriMesh, RepairReport), MeshError> {
     let mesh = read(path, unit)?;
@@ -207,7 +215,8 @@ const HEAD_BYTES: u64 = 64 * 1024;
 /// knows (`comment Units: arbitrary`): the caller's unit applies then, as to any file.
 ///
 /// Readers take the unit as an argument ([`read`]); the commands that read a user's meshes
-/// (`morph`, `shapes import`) ask this first and fall back to their `--unit`.
+/// (`morph`, `shapes import`) ask this first and fall back to their `--unit`
+/// ([`load_in_declared_unit`]).
 pub fn declared_unit(path: &Path) -> Result<Option<Unit>, MeshError> {
     use std::io::Read as _;
     let format = Format::of(path)?;

@@ -140,12 +140,10 @@ fn morph(py: Python<'_>, path: PathBuf, unit: Option<&str>) -> PyResult<String> 
         .map(|u| u.parse().map_err(|e| err(format!("unit '{u}': {e}"))))
         .transpose()?;
     py.detach(|| {
-        let read_in = ballast_mesh::declared_unit(&path)
-            .map_err(err)?
-            .or(given)
-            .unwrap_or(ballast_core::Unit::M);
+        let (mesh, read_in) =
+            ballast_mesh::load_in_declared_unit(&path, given.unwrap_or(ballast_core::Unit::M))
+                .map_err(err)?;
         let u = given.unwrap_or(read_in);
-        let mesh = ballast_mesh::load(&path, read_in).map_err(err)?;
         let m = ballast_shapes::Morphology::of(&mesh)
             .map_err(|e| err(format!("{}: morphology: {e}", path.display())))?
             .scaled(1.0 / u.metres());

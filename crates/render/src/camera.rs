@@ -519,13 +519,24 @@ impl Trajectory {
         self.ends_over(container.size[1] as f64)
     }
 
+    /// The direction of a path through the centre, given or the runner's (+y).
+    fn direction(&self) -> f64 {
+        self.direction_deg.unwrap_or(90.0)
+    }
+
+    /// The length of a path through the centre of a floor `depth_m` deep (its y side), given
+    /// or the runner's (an eighth of it).
+    fn length_over(&self, depth_m: f64) -> f64 {
+        self.length_m.unwrap_or(depth_m / 8.0)
+    }
+
     /// [`Trajectory::ends`] over a floor `depth_m` deep (its y side).
     fn ends_over(&self, depth_m: f64) -> ([f64; 2], [f64; 2]) {
         if let (Some(a), Some(b)) = (self.start_m, self.end_m) {
             return (a, b);
         }
-        let dir = self.direction_deg.unwrap_or(90.0).to_radians();
-        let len = self.length_m.unwrap_or(depth_m / 8.0);
+        let dir = self.direction().to_radians();
+        let len = self.length_over(depth_m);
         let (dx, dy) = (0.5 * len * dir.cos(), 0.5 * len * dir.sin());
         ([-dx, -dy], [dx, dy])
     }
@@ -549,8 +560,8 @@ impl Trajectory {
                 "length_m",
                 format!(
                     "{} (direction_deg {})",
-                    self.length_m.unwrap_or(size_m[1] / 8.0),
-                    self.direction_deg.unwrap_or(90.0)
+                    self.length_over(size_m[1]),
+                    self.direction()
                 ),
             )
         } else {

@@ -48,8 +48,7 @@ pub fn import_with(
         .zip(names)
         .enumerate()
         .map(|(i, (f, name))| {
-            let unit = ballast_mesh::declared_unit(f)?.unwrap_or(unit);
-            let mesh = ballast_mesh::load(f, unit)?;
+            let (mesh, unit) = ballast_mesh::load_in_declared_unit(f, unit)?;
             let v = mesh.signed_volume();
             let d_eq_m = 2.0 * (3.0 * v / (4.0 * std::f64::consts::PI)).cbrt();
             let shape = procedural::finish(i as u32, name, mesh, max_hull_faces)?;

@@ -38,18 +38,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::with_capacity(args.files.len());
     let mut report_unit = args.unit;
     for f in &args.files {
-        let declared = ballast_mesh::declared_unit(f)?;
-        if let (Some(d), Some(u)) = (declared, args.unit) {
-            if d != u {
-                eprintln!(
-                    "warning: {}: its header declares {d}: read in {d}, reported in {u}",
-                    f.display()
-                );
-            }
+        let (mesh, unit) = ballast_mesh::load_in_declared_unit(f, args.unit.unwrap_or(Unit::Mm))?;
+        // Read in another unit than the one given: the file's header declared it.
+        if let Some(u) = args.unit.filter(|&u| u != unit) {
+            eprintln!(
+                "warning: {}: its header declares {unit}: read in {unit}, reported in {u}",
+                f.display()
+            );
         }
-        let unit = declared.or(args.unit).unwrap_or(Unit::Mm);
         let u = *report_unit.get_or_insert(unit);
-        let mesh = ballast_mesh::load(f, unit)?;
         let m = Morphology::of(&mesh).with_context(|| format!("{}: morphology", f.display()))?;
         if let Some(w) = ballast_core::units::unit_doubt(m.d_eq, unit) {
             eprintln!("warning: {}: {w}", f.display());
